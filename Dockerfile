@@ -14,6 +14,7 @@ COPY src src
 COPY benches benches
 # sqlx::migrate! embeds these at compile time.
 COPY migrations migrations
+COPY build.rs build.rs
 RUN touch src/main.rs src/lib.rs && cargo build --release --locked
 
 FROM debian:bookworm-slim

@@ -19,9 +19,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Serve the REST API (and, later, the dashboard) on an embedded SQLite file
+    /// Serve the REST API and the dashboard (SQLite file or PostgreSQL)
     Serve {
-        /// Database URL (default: feedopt.db in the working directory)
+        /// Database URL: sqlite://FILE (default feedopt.db here) or postgres://USER@HOST:PORT/DB
         #[arg(long, default_value = feedopt::store::DEFAULT_DB)]
         db: String,
         /// Address to listen on (loopback by default; port 0 picks a free one)
@@ -30,6 +30,39 @@ enum Command {
         /// Worker threads for trials (default: all cores)
         #[arg(long)]
         threads: Option<usize>,
+        /// Serve the API and dashboard only; `feedopt work` processes run the studies
+        #[arg(long = "no-local-workers")]
+        no_local_workers: bool,
+    },
+    /// Run trials of any stored study from a shared database, until stopped (SIGTERM/Ctrl-C)
+    Work {
+        /// Database URL shared by every worker, e.g. postgres://feedopt@db:5432/feedopt
+        #[arg(long)]
+        db: String,
+        /// Threads for trials (default: all cores)
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Name in the trials and workers tables (default HOST-PID); unique per process
+        #[arg(long = "worker-id")]
+        worker_id: Option<String>,
+        /// Trials per claim (default 8 per thread)
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        batch: Option<u32>,
+        /// A trial whose heartbeat is older than this is re-queued, s
+        #[arg(long = "stale-after-s", default_value_t = 30.0)]
+        stale_after_s: f64,
+        /// Claims per trial before a lost trial is failed instead of re-queued
+        #[arg(long = "max-attempts", default_value_t = 3, value_parser = clap::value_parser!(i64).range(1..=100))]
+        max_attempts: i64,
+        /// Pause between claims when no trial is waiting, ms
+        #[arg(long = "poll-ms", default_value_t = 500, value_parser = clap::value_parser!(u64).range(10..=60_000))]
+        poll_ms: u64,
+        /// Exit once no study has a waiting trial
+        #[arg(long = "exit-when-idle")]
+        exit_when_idle: bool,
+        /// Print what the worker did as JSON when it stops
+        #[arg(long)]
+        json: bool,
     },
     /// Print the OpenAPI document of the service
     Openapi,
@@ -151,8 +184,11 @@ enum StudyAction {
         #[command(flatten)]
         db: DbArgs,
         /// Worker threads (default: all cores)
-        #[arg(long)]
+        #[arg(long, conflicts_with = "no_local_workers")]
         threads: Option<usize>,
+        /// Only submit and wait: `feedopt work` processes on the shared database run it
+        #[arg(long = "no-local-workers")]
+        no_local_workers: bool,
         #[arg(long)]
         json: bool,
     },
@@ -255,27 +291,80 @@ fn print_json<T: serde::Serialize>(value: &T) {
 
 fn run(command: Command) -> Result<(), CliError> {
     match command {
-        Command::Serve { db, bind, threads } => {
+        Command::Serve {
+            db,
+            bind,
+            threads,
+            no_local_workers,
+        } => {
             let threads = threads_or_default(threads)?;
             let token = std::env::var("FEEDOPT_TOKEN")
                 .ok()
                 .filter(|t| !t.is_empty());
-            let _ = tracing_subscriber::fmt()
-                .with_env_filter(
-                    tracing_subscriber::EnvFilter::try_from_default_env()
-                        .unwrap_or_else(|_| "info".into()),
-                )
-                .with_writer(std::io::stderr)
-                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-                .try_init();
+            init_logs();
             let runtime = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(2)
                 .enable_all()
                 .build()
                 .map_err(|e| CliError::Usage(format!("async runtime: {e}")))?;
             runtime
-                .block_on(feedopt::server::serve(&db, &bind, threads, token))
+                .block_on(feedopt::server::serve(
+                    &db,
+                    &bind,
+                    threads,
+                    token,
+                    !no_local_workers,
+                ))
                 .map_err(CliError::Usage)?;
+        }
+        Command::Work {
+            db,
+            threads,
+            worker_id,
+            batch,
+            stale_after_s,
+            max_attempts,
+            poll_ms,
+            exit_when_idle,
+            json,
+        } => {
+            if !(stale_after_s.is_finite() && stale_after_s >= 1.0) {
+                return Err(CliError::Usage(format!(
+                    "--stale-after-s must be at least 1 s (got {stale_after_s})"
+                )));
+            }
+            if worker_id
+                .as_deref()
+                .is_some_and(|w| w.trim().is_empty() || w.len() > 200)
+            {
+                return Err(CliError::Usage(
+                    "--worker-id must be 1 to 200 characters".into(),
+                ));
+            }
+            let threads = threads_or_default(threads)?;
+            let mut opts = feedopt::store::worker::WorkOptions::new(threads);
+            if let Some(name) = worker_id {
+                opts.name = name;
+            }
+            if let Some(b) = batch {
+                opts.batch = b as usize;
+            }
+            opts.exit_when_idle = exit_when_idle;
+            opts.poll = std::time::Duration::from_millis(poll_ms);
+            opts.reap = feedopt::store::ReapPolicy {
+                stale_after: std::time::Duration::from_secs_f64(stale_after_s),
+                max_attempts,
+            };
+            init_logs();
+            let runtime = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(1)
+                .enable_all()
+                .build()
+                .map_err(|e| CliError::Usage(format!("async runtime: {e}")))?;
+            let report = runtime.block_on(work(&db, opts))?;
+            if json {
+                print_json(&report);
+            }
         }
         Command::Openapi => emit(&feedopt::server::api::openapi_json()),
         Command::Report { json } => {
@@ -427,6 +516,64 @@ fn threads_or_default(threads: Option<usize>) -> Result<usize, CliError> {
     }
 }
 
+fn init_logs() {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .try_init();
+}
+
+/// `feedopt work`: connect (waiting while the database is unreachable),
+/// then run trials until SIGTERM or Ctrl-C; the batch in hand is finished
+/// and written first.
+async fn work(
+    db: &str,
+    opts: feedopt::store::worker::WorkOptions,
+) -> Result<feedopt::store::worker::WorkReport, CliError> {
+    use feedopt::store::Store;
+    let shown = feedopt::server::redact_url(db);
+    let mut wait = std::time::Duration::from_millis(200);
+    let store = loop {
+        match Store::open(db).await {
+            Ok(store) => break store,
+            Err(e) if e.is_transient() => {
+                tracing::warn!("database {shown}: {e}; retrying in {} ms", wait.as_millis());
+                tokio::time::sleep(wait).await;
+                wait = (wait * 2).min(std::time::Duration::from_secs(5));
+            }
+            Err(e) => return Err(CliError::Usage(format!("database {shown}: {e}"))),
+        }
+    };
+    tracing::info!(
+        "worker {} on {} threads, batches of {}, database {shown} ({})",
+        opts.name,
+        opts.threads,
+        opts.batch,
+        store.backend()
+    );
+    let (stop_tx, stop) = tokio::sync::watch::channel(false);
+    tokio::spawn(async move {
+        feedopt::server::shutdown_signal().await;
+        let _ = stop_tx.send(true);
+    });
+    let report = feedopt::store::worker::work(&store, &opts, stop, |_| {})
+        .await
+        .map_err(|e| CliError::Usage(e.to_string()))?;
+    tracing::info!(
+        "worker {} stopped: {} trials written in {} batches, {} re-queued from lost workers, {} database retries",
+        report.worker,
+        report.trials_written,
+        report.batches,
+        report.requeued,
+        report.retries
+    );
+    store.close().await;
+    Ok(report)
+}
+
 /// Run (or resume) a stored study to the end with progress on stderr, then
 /// print its summary.
 async fn run_to_end(
@@ -457,6 +604,7 @@ fn study(action: StudyAction) -> Result<(), CliError> {
                 file,
                 db,
                 threads,
+                no_local_workers,
                 json,
             } => {
                 let spec = cli::load_study(&file)?;
@@ -464,8 +612,28 @@ fn study(action: StudyAction) -> Result<(), CliError> {
                 let store = Store::open(&db.db).await.map_err(db_err)?;
                 let trials = feedopt::study::sample(&spec);
                 let id = store.create_study(&spec, &trials).await.map_err(db_err)?;
-                eprintln!("study {id}: {} trials on {threads} threads", trials.len());
-                run_to_end(&store, id, threads, json).await?;
+                if no_local_workers {
+                    eprintln!(
+                        "study {id}: {} trials submitted to {}; waiting for workers",
+                        trials.len(),
+                        feedopt::server::redact_url(&db.db)
+                    );
+                    let mut progress = cli::ProgressPrinter::new();
+                    let mut warned = false;
+                    let summary = runner::wait_for_study(&store, id, |p, workers| {
+                        if workers == 0 && !warned {
+                            eprintln!("no worker has a heartbeat yet: start `feedopt work --db URL` on any machine");
+                            warned = true;
+                        }
+                        progress.update(p)
+                    })
+                    .await
+                    .map_err(db_err)?;
+                    show(json, &summary, || cli::render_summary(&summary));
+                } else {
+                    eprintln!("study {id}: {} trials on {threads} threads", trials.len());
+                    run_to_end(&store, id, threads, json).await?;
+                }
             }
             StudyAction::Resume {
                 id,

@@ -109,11 +109,9 @@ fn migrations_apply_to_an_empty_and_to_an_existing_file() {
         };
         let again = Store::open(&url).await.unwrap();
         assert_eq!(again.study(id).await.unwrap().trials_total, 2);
-        let applied: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM _sqlx_migrations")
-            .fetch_one(again.pool())
-            .await
-            .unwrap();
-        assert_eq!(applied as usize, feedopt::store::MIGRATOR.iter().count());
+        let (applied, known) = again.migrations().await.unwrap();
+        assert_eq!(applied as usize, known);
+        assert_eq!(known, feedopt::store::SQLITE_MIGRATOR.iter().count());
     });
     std::fs::remove_dir_all(dir).ok();
 }

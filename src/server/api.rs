@@ -88,7 +88,8 @@ pub struct ErrorBody {
         cancel,
         grade_comparison,
         get_grade_comparison,
-        tune_pi
+        tune_pi,
+        list_workers
     ),
     components(schemas(
         ErrorBody,
@@ -129,6 +130,7 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/studies/{id}/cancel", post(cancel))
         .route("/v1/grade-comparisons", post(grade_comparison))
         .route("/v1/grade-comparisons/{id}", get(get_grade_comparison))
+        .route("/v1/workers", get(list_workers))
         .route(
             "/grade-comparisons/{id}",
             get(super::dashboard::grade_comparison),
@@ -146,6 +148,22 @@ pub fn router(state: AppState) -> Router {
 #[utoipa::path(get, path = "/healthz", responses((status = 200, description = "the service is up")))]
 async fn healthz() -> Json<serde_json::Value> {
     Json(serde_json::json!({ "status": "ok" }))
+}
+
+/// Workers seen within this long are listed as live.
+pub const WORKER_LIVE_S: u64 = 60;
+
+#[utoipa::path(get, path = "/v1/workers", responses((status = 200, description = "workers (local runners and `feedopt work` processes) with a heartbeat in the last 60 s: name, host, pid, threads, started_at, heartbeat_at (s since the epoch), trials_done")))]
+async fn list_workers(State(state): State<AppState>) -> Result<Json<serde_json::Value>, ApiError> {
+    let workers = state
+        .store
+        .workers(std::time::Duration::from_secs(WORKER_LIVE_S))
+        .await?;
+    Ok(Json(serde_json::json!({
+        "backend": state.store.backend(),
+        "local_workers": state.local_workers,
+        "workers": workers,
+    })))
 }
 
 /// Study state as the API names it.
@@ -178,6 +196,12 @@ async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
         "feedopt_trials_total{{outcome=\"fail\"}} {}\n",
         c.trials_failed.load(Ordering::Relaxed)
     ));
+    let workers = state
+        .store
+        .workers(std::time::Duration::from_secs(WORKER_LIVE_S))
+        .await?;
+    s.push_str("# HELP feedopt_workers Workers with a heartbeat in the last 60 s.\n# TYPE feedopt_workers gauge\n");
+    s.push_str(&format!("feedopt_workers {}\n", workers.len()));
     s.push_str("# HELP feedopt_queue_depth Studies waiting for the runner.\n# TYPE feedopt_queue_depth gauge\n");
     s.push_str(&format!(
         "feedopt_queue_depth {}\n",
@@ -364,8 +388,10 @@ async fn submit_study(
         .map_err(|e| ApiError::invalid(e.to_string()))?;
     let trials = sample(&spec);
     let id = state.store.create_study(&spec, &trials).await?;
-    state.counters.queue_depth.fetch_add(1, Ordering::Relaxed);
-    let _ = state.queue.send(id);
+    if state.local_workers {
+        state.counters.queue_depth.fetch_add(1, Ordering::Relaxed);
+        let _ = state.queue.send(id);
+    }
     let location = format!("/v1/studies/{id}");
     Ok((
         StatusCode::ACCEPTED,

@@ -113,6 +113,9 @@ pub struct AppState {
     pub queue: mpsc::UnboundedSender<i64>,
     pub counters: Arc<Counters>,
     pub threads: usize,
+    /// False with `serve --no-local-workers`: `feedopt work` processes run
+    /// the studies and this process only serves.
+    pub local_workers: bool,
     /// Best trial per study, keyed by (trials done, state) so it is
     /// re-ranked only when the study moves on.
     pub summaries: Arc<std::sync::Mutex<std::collections::HashMap<i64, SummaryEntry>>>,
@@ -210,11 +213,16 @@ pub async fn run_jobs(state: AppState, mut jobs: mpsc::UnboundedReceiver<i64>) {
     }
 }
 
-/// Build the application: state, router and the job runner (spawned).
+/// How often the service runs the reaper for lost workers' trials.
+pub const REAP_EVERY_S: u64 = 5;
+
+/// Build the application: state, router, the reaper and (with local
+/// workers) the job runner, spawned.
 pub async fn build(
     db_url: &str,
     threads: usize,
     token: Option<String>,
+    local_workers: bool,
 ) -> Result<(axum::Router, AppState), StoreError> {
     let store = Store::open(db_url).await?;
     let (tx, rx) = mpsc::unbounded_channel();
@@ -224,15 +232,34 @@ pub async fn build(
         queue: tx,
         counters: Arc::new(Counters::default()),
         threads,
+        local_workers,
         summaries: Arc::new(std::sync::Mutex::new(std::collections::HashMap::new())),
     };
-    // Restart safety: what a previous process left behind runs first.
-    for id in store.pending_studies().await? {
-        tracing::info!("re-queueing study {id} left by a previous process");
-        state.counters.queue_depth.fetch_add(1, Ordering::Relaxed);
-        let _ = state.queue.send(id);
+    if local_workers {
+        // Restart safety: what a previous process left behind runs first.
+        for id in store.pending_studies().await? {
+            tracing::info!("re-queueing study {id} left by a previous process");
+            state.counters.queue_depth.fetch_add(1, Ordering::Relaxed);
+            let _ = state.queue.send(id);
+        }
+        tokio::spawn(run_jobs(state.clone(), rx));
     }
-    tokio::spawn(run_jobs(state.clone(), rx));
+    // Workers on other machines may die; their trials come back here too.
+    let reaper = store.clone();
+    tokio::spawn(async move {
+        loop {
+            tokio::time::sleep(std::time::Duration::from_secs(REAP_EVERY_S)).await;
+            match reaper.reap(crate::store::ReapPolicy::default()).await {
+                Ok(r) if r.requeued + r.failed > 0 => tracing::info!(
+                    "reaper: {} trials of lost workers re-queued, {} failed at the retry limit",
+                    r.requeued,
+                    r.failed
+                ),
+                Ok(_) => {}
+                Err(e) => tracing::warn!("reaper: {e}"),
+            }
+        }
+    });
     Ok((api::router(state.clone()), state))
 }
 
@@ -242,15 +269,24 @@ pub async fn serve(
     bind: &str,
     threads: usize,
     token: Option<String>,
+    local_workers: bool,
 ) -> Result<(), String> {
-    let (app, _state) = build(db_url, threads, token)
+    let (app, _state) = build(db_url, threads, token, local_workers)
         .await
         .map_err(|e| e.to_string())?;
     let listener = tokio::net::TcpListener::bind(bind)
         .await
         .map_err(|e| format!("bind {bind}: {e}"))?;
     let addr = listener.local_addr().map_err(|e| e.to_string())?;
-    println!("feedopt serving on http://{addr}/ (database {db_url})");
+    let workers = if local_workers {
+        "local workers"
+    } else {
+        "no local workers: `feedopt work` runs the studies"
+    };
+    println!(
+        "feedopt serving on http://{addr}/ (database {}, {workers})",
+        redact_url(db_url)
+    );
     use std::io::Write;
     let _ = std::io::stdout().flush();
     axum::serve(listener, app)
@@ -259,7 +295,7 @@ pub async fn serve(
         .map_err(|e| e.to_string())
 }
 
-async fn shutdown_signal() {
+pub async fn shutdown_signal() {
     let ctrl_c = async {
         let _ = tokio::signal::ctrl_c().await;
     };
@@ -277,4 +313,23 @@ async fn shutdown_signal() {
         _ = term => {},
     }
     tracing::info!("shutting down");
+}
+
+/// A database URL without its password, for logs.
+pub fn redact_url(url: &str) -> String {
+    match (url.find("://"), url.rfind('@')) {
+        (Some(scheme), Some(at)) if at > scheme => {
+            let userinfo = &url[scheme + 3..at];
+            match userinfo.find(':') {
+                Some(colon) => format!(
+                    "{}{}:***{}",
+                    &url[..scheme + 3],
+                    &userinfo[..colon],
+                    &url[at..]
+                ),
+                None => url.to_string(),
+            }
+        }
+        _ => url.to_string(),
+    }
 }

@@ -1,23 +1,34 @@
-//! Persistence of studies, trials and artifacts with sqlx on SQLite (WAL,
-//! busy timeout, migrations from `migrations/` embedded and applied on
-//! open), and the study runner that claims waiting trials, evaluates them on
-//! a rayon pool and writes each batch of results in one transaction.
+//! Persistence of studies, trials, artifacts and workers with sqlx, on
+//! SQLite (one machine: WAL, busy timeout) or PostgreSQL (many machines);
+//! the database URL picks the backend. Migrations for each backend are
+//! embedded from `migrations/sqlite` and `migrations/postgres` (the same
+//! versions, each in its dialect) and applied on open. Everything
+//! backend-specific lives in this module: the rest of feedopt sees one
+//! [`Store`].
 //!
 //! Trial lifecycle (as Optuna's): WAITING -> RUNNING -> COMPLETE | FAIL.
 //! Every trial row is created with the study, so a trial number exists
-//! exactly once; a run killed at any point leaves RUNNING rows that a resume
-//! puts back to WAITING, and completed rows are never touched again.
+//! exactly once. A claim is one atomic statement (on PostgreSQL with
+//! `FOR UPDATE SKIP LOCKED`, so concurrent workers never take the same
+//! row); a result is written only by the worker that holds the claim, so a
+//! trial completes exactly once even when a slow worker's claim was reaped
+//! and given to another. The reaper puts RUNNING trials of dead workers
+//! (stale heartbeat, or a process of this host that no longer exists) back
+//! to WAITING, up to a retry limit, then fails them with the reason.
 
 pub mod runner;
+pub mod worker;
 
 use crate::study::{Artifacts, Metrics, Outcome, Params, StudySpec};
 use serde::Serialize;
+use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
 use std::str::FromStr;
 use std::time::Duration;
 
-pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
+pub static SQLITE_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/sqlite");
+pub static POSTGRES_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/postgres");
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -30,14 +41,68 @@ pub enum StoreError {
     /// `what` is the kind of record: "study", "grade comparison".
     #[error("{what} {id} not found")]
     NotFound { what: &'static str, id: i64 },
+    #[error("unsupported database URL '{0}': use sqlite://FILE or postgres://USER@HOST:PORT/DB")]
+    Url(String),
+}
+
+impl StoreError {
+    /// True when the database could not be reached (down, restarting,
+    /// pool exhausted): worth retrying, unlike a bad query or bad data.
+    pub fn is_transient(&self) -> bool {
+        match self {
+            StoreError::Sqlx(e) | StoreError::Migrate(sqlx::migrate::MigrateError::Execute(e)) => {
+                transient(e)
+            }
+            _ => false,
+        }
+    }
+}
+
+fn transient(e: &sqlx::Error) -> bool {
+    match e {
+        sqlx::Error::Io(_)
+        | sqlx::Error::PoolTimedOut
+        | sqlx::Error::PoolClosed
+        | sqlx::Error::WorkerCrashed
+        | sqlx::Error::Protocol(_)
+        | sqlx::Error::Tls(_) => true,
+        // PostgreSQL: operator intervention (57P01 admin shutdown ...) and
+        // connection exceptions (08...); SQLite: busy (5) or locked (6).
+        sqlx::Error::Database(db) => db
+            .code()
+            .is_some_and(|c| c.starts_with("57P") || c.starts_with("08") || c == "5" || c == "6"),
+        _ => false,
+    }
 }
 
 /// The default database: `feedopt.db` in the working directory.
 pub const DEFAULT_DB: &str = "sqlite://feedopt.db";
 
+/// Connections per process on PostgreSQL: a worker needs one at a time (two
+/// with its heartbeat), so many machines stay well under `max_connections`.
+pub const PG_POOL_CONNECTIONS: u32 = 4;
+
+#[derive(Debug, Clone)]
+enum Backend {
+    Sqlite(SqlitePool),
+    Postgres(PgPool),
+}
+
 #[derive(Debug, Clone)]
 pub struct Store {
-    pool: SqlitePool,
+    backend: Backend,
+}
+
+/// Run `$body` with `$pool` bound to the backend's typed pool. The body is
+/// written once and compiled for each backend; SQL uses `$N` placeholders,
+/// which both accept.
+macro_rules! with_pool {
+    ($store:expr, $pool:ident => $body:expr) => {
+        match &$store.backend {
+            Backend::Sqlite($pool) => $body,
+            Backend::Postgres($pool) => $body,
+        }
+    };
 }
 
 /// A study as stored.
@@ -81,26 +146,201 @@ fn now() -> String {
     format!("{}.{:03}", d.as_secs(), d.subsec_millis())
 }
 
+/// A trial handed to a worker.
+#[derive(Debug, Clone)]
+pub struct Claimed {
+    pub study_id: i64,
+    pub number: i64,
+    pub params: Params,
+}
+
+/// What one reaper pass did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Reaped {
+    /// RUNNING trials of dead workers put back to WAITING.
+    pub requeued: u64,
+    /// Trials that reached the retry limit and were marked FAIL.
+    pub failed: u64,
+}
+
+/// When the reaper considers a claim abandoned.
+#[derive(Debug, Clone, Copy)]
+pub struct ReapPolicy {
+    /// A heartbeat older than this is a dead worker.
+    pub stale_after: Duration,
+    /// Claims per trial before it is failed instead of re-queued.
+    pub max_attempts: i64,
+}
+
+impl Default for ReapPolicy {
+    fn default() -> Self {
+        Self {
+            stale_after: Duration::from_secs(30),
+            max_attempts: 3,
+        }
+    }
+}
+
+/// A worker as registered, with its last heartbeat.
+#[derive(Debug, Clone, Serialize)]
+pub struct WorkerRow {
+    pub name: String,
+    pub host: String,
+    pub pid: i64,
+    pub threads: i64,
+    pub started_at: String,
+    pub heartbeat_at: String,
+    pub trials_done: i64,
+}
+
+/// This process as a worker: its host key (host name and PID namespace, so
+/// that a PID can be checked for life only where it means something).
+pub fn host_key() -> String {
+    let name = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "localhost".into());
+    match std::fs::read_link("/proc/self/ns/pid") {
+        Ok(ns) => format!("{name} {}", ns.display()),
+        Err(_) => name,
+    }
+}
+
+/// Whether a process of this host (same PID namespace) is alive; `None`
+/// when this system cannot tell.
+fn pid_alive(pid: i64) -> Option<bool> {
+    if !std::path::Path::new("/proc/self").exists() {
+        return None;
+    }
+    Some(std::path::Path::new(&format!("/proc/{pid}")).exists())
+}
+
+fn secs(stamp: &str) -> f64 {
+    stamp.parse().unwrap_or(0.0)
+}
+
+/// The trial parameters as stored: {"name": {"value": v, "distribution": ...}}.
+fn stored_params(text: &str) -> Result<Params, StoreError> {
+    let stored: serde_json::Value = serde_json::from_str(text)?;
+    Ok(stored
+        .as_object()
+        .map(|m| {
+            m.iter()
+                .filter_map(|(k, v)| v["value"].as_f64().map(|x| (k.clone(), x)))
+                .collect()
+        })
+        .unwrap_or_default())
+}
+
+/// A trial from `SELECT number, state, params, metrics, error, wall_ms`.
+macro_rules! trial_row {
+    ($r:expr) => {{
+        let r = $r;
+        let metrics: Option<String> = r.try_get(3)?;
+        let params: String = r.try_get(2)?;
+        Ok::<_, StoreError>(TrialRow {
+            number: r.try_get(0)?,
+            state: r.try_get(1)?,
+            params: serde_json::from_str(&params)?,
+            metrics: metrics.map(|m| serde_json::from_str(&m)).transpose()?,
+            error: r.try_get(4)?,
+            wall_ms: r.try_get(5)?,
+        })
+    }};
+}
+
+const STUDY_COLUMNS: &str = "id, name, state, created_at, started_at, finished_at, trials_total, trials_done, trials_failed, spec";
+
+macro_rules! study_row {
+    ($r:expr) => {{
+        let r = $r;
+        Ok::<_, StoreError>(StudyRow {
+            id: r.try_get(0)?,
+            name: r.try_get(1)?,
+            state: r.try_get(2)?,
+            created_at: r.try_get(3)?,
+            started_at: r.try_get(4)?,
+            finished_at: r.try_get(5)?,
+            trials_total: r.try_get(6)?,
+            trials_done: r.try_get(7)?,
+            trials_failed: r.try_get(8)?,
+            spec_json: r.try_get(9)?,
+        })
+    }};
+}
+
+/// Trials inserted per statement when a study is created (3 parameters
+/// each, under SQLite's oldest limit of 999).
+const INSERT_CHUNK: usize = 300;
+
 impl Store {
-    /// Open (creating the file if needed) and migrate.
+    /// Open and migrate: `sqlite://FILE` (created if missing) or
+    /// `postgres://...` (the database must exist).
     pub async fn open(url: &str) -> Result<Self, StoreError> {
-        let options = SqliteConnectOptions::from_str(url)?
-            .create_if_missing(true)
-            .journal_mode(SqliteJournalMode::Wal)
-            .synchronous(SqliteSynchronous::Normal)
-            .busy_timeout(Duration::from_secs(30))
-            .foreign_keys(true);
-        let pool = SqlitePoolOptions::new()
-            .max_connections(4)
-            .idle_timeout(Duration::from_secs(60))
-            .connect_with(options)
-            .await?;
-        MIGRATOR.run(&pool).await?;
-        Ok(Self { pool })
+        let backend = if url.starts_with("sqlite:") {
+            let options = SqliteConnectOptions::from_str(url)?
+                .create_if_missing(true)
+                .journal_mode(SqliteJournalMode::Wal)
+                .synchronous(SqliteSynchronous::Normal)
+                .busy_timeout(Duration::from_secs(30))
+                .foreign_keys(true);
+            let pool = SqlitePoolOptions::new()
+                .max_connections(4)
+                .idle_timeout(Duration::from_secs(60))
+                .connect_with(options)
+                .await?;
+            SQLITE_MIGRATOR.run(&pool).await?;
+            Backend::Sqlite(pool)
+        } else if url.starts_with("postgres:") || url.starts_with("postgresql:") {
+            let options = PgConnectOptions::from_str(url)?.application_name("feedopt");
+            // Small, recycled pool: idle connections close after 30 s and
+            // every connection after 10 min; each is pinged before use, so
+            // connections broken by a database restart are replaced.
+            let pool = PgPoolOptions::new()
+                .max_connections(PG_POOL_CONNECTIONS)
+                .min_connections(0)
+                .acquire_timeout(Duration::from_secs(10))
+                .idle_timeout(Duration::from_secs(30))
+                .max_lifetime(Duration::from_secs(600))
+                .test_before_acquire(true)
+                .connect_with(options)
+                .await?;
+            POSTGRES_MIGRATOR.run(&pool).await?;
+            Backend::Postgres(pool)
+        } else {
+            return Err(StoreError::Url(url.chars().take(80).collect()));
+        };
+        Ok(Self { backend })
     }
 
-    pub fn pool(&self) -> &SqlitePool {
-        &self.pool
+    /// "sqlite" or "postgres".
+    pub fn backend(&self) -> &'static str {
+        match self.backend {
+            Backend::Sqlite(_) => "sqlite",
+            Backend::Postgres(_) => "postgres",
+        }
+    }
+
+    /// Migrations applied to this database, and how many this build has.
+    pub async fn migrations(&self) -> Result<(i64, usize), StoreError> {
+        let applied: i64 = with_pool!(self, pool => {
+            sqlx::query("SELECT COUNT(*) FROM _sqlx_migrations WHERE success")
+                .fetch_one(pool)
+                .await?
+                .try_get(0)?
+        });
+        let known = match self.backend {
+            Backend::Sqlite(_) => SQLITE_MIGRATOR.iter().count(),
+            Backend::Postgres(_) => POSTGRES_MIGRATOR.iter().count(),
+        };
+        Ok((applied, known))
+    }
+
+    /// Close the pool (waits for connections in use to be returned).
+    pub async fn close(&self) {
+        with_pool!(self, pool => pool.close().await)
     }
 
     /// Create a study with all its trials WAITING, in one transaction.
@@ -109,176 +349,426 @@ impl Store {
         spec: &StudySpec,
         trials: &[Params],
     ) -> Result<i64, StoreError> {
-        let mut tx = self.pool.begin().await?;
-        let id: i64 = sqlx::query(
-            "INSERT INTO studies (name, spec, state, created_at, trials_total) VALUES (?, ?, 'WAITING', ?, ?) RETURNING id",
-        )
-        .bind(&spec.name)
-        .bind(serde_json::to_string(spec)?)
-        .bind(now())
-        .bind(trials.len() as i64)
-        .fetch_one(&mut *tx)
-        .await?
-        .get(0);
         let distributions: std::collections::BTreeMap<&str, serde_json::Value> = spec
             .parameters()
             .into_iter()
             .map(|(n, p)| (n, p.distribution()))
             .collect();
-        for (number, params) in trials.iter().enumerate() {
-            let stored: serde_json::Map<String, serde_json::Value> = params
-                .iter()
-                .map(|(k, v)| {
-                    (k.clone(), serde_json::json!({ "value": v, "distribution": distributions.get(k.as_str()) }))
-                })
-                .collect();
-            sqlx::query(
-                "INSERT INTO trials (study_id, number, params, state) VALUES (?, ?, ?, 'WAITING')",
+        let rows: Vec<String> = trials
+            .iter()
+            .map(|params| {
+                let stored: serde_json::Map<String, serde_json::Value> = params
+                    .iter()
+                    .map(|(k, v)| {
+                        (
+                            k.clone(),
+                            serde_json::json!({ "value": v, "distribution": distributions.get(k.as_str()) }),
+                        )
+                    })
+                    .collect();
+                serde_json::Value::Object(stored).to_string()
+            })
+            .collect();
+        let spec_json = serde_json::to_string(spec)?;
+        let created = now();
+        with_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            let id: i64 = sqlx::query(
+                "INSERT INTO studies (name, spec, state, created_at, trials_total) VALUES ($1, $2, 'WAITING', $3, $4) RETURNING id",
             )
-            .bind(id)
-            .bind(number as i64)
-            .bind(serde_json::Value::Object(stored).to_string())
-            .execute(&mut *tx)
-            .await?;
-        }
-        tx.commit().await?;
-        Ok(id)
+            .bind(&spec.name)
+            .bind(&spec_json)
+            .bind(&created)
+            .bind(trials.len() as i64)
+            .fetch_one(&mut *tx)
+            .await?
+            .try_get(0)?;
+            for (chunk_no, chunk) in rows.chunks(INSERT_CHUNK).enumerate() {
+                let values: Vec<String> = (0..chunk.len())
+                    .map(|i| format!("(${}, ${}, ${}, 'WAITING')", 3 * i + 1, 3 * i + 2, 3 * i + 3))
+                    .collect();
+                let sql = format!(
+                    "INSERT INTO trials (study_id, number, params, state) VALUES {}",
+                    values.join(", ")
+                );
+                let mut q = sqlx::query(&sql);
+                for (i, params) in chunk.iter().enumerate() {
+                    q = q.bind(id).bind((chunk_no * INSERT_CHUNK + i) as i64).bind(params);
+                }
+                q.execute(&mut *tx).await?;
+            }
+            tx.commit().await?;
+            Ok(id)
+        })
     }
 
     pub async fn study(&self, id: i64) -> Result<StudyRow, StoreError> {
-        let row = sqlx::query("SELECT id, name, state, created_at, started_at, finished_at, trials_total, trials_done, trials_failed, spec FROM studies WHERE id = ?")
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await?
-            .ok_or(StoreError::NotFound { what: "study", id })?;
-        Ok(study_row(&row))
+        let sql = format!("SELECT {STUDY_COLUMNS} FROM studies WHERE id = $1");
+        with_pool!(self, pool => {
+            let row = sqlx::query(&sql)
+                .bind(id)
+                .fetch_optional(pool)
+                .await?
+                .ok_or(StoreError::NotFound { what: "study", id })?;
+            study_row!(&row)
+        })
     }
 
     pub async fn studies(&self) -> Result<Vec<StudyRow>, StoreError> {
-        let rows = sqlx::query("SELECT id, name, state, created_at, started_at, finished_at, trials_total, trials_done, trials_failed, spec FROM studies ORDER BY id")
-            .fetch_all(&self.pool)
-            .await?;
-        Ok(rows.iter().map(study_row).collect())
+        let sql = format!("SELECT {STUDY_COLUMNS} FROM studies ORDER BY id");
+        with_pool!(self, pool => {
+            let rows = sqlx::query(&sql).fetch_all(pool).await?;
+            rows.iter().map(|r| study_row!(r)).collect()
+        })
     }
 
-    /// Put what a dead process left RUNNING back to WAITING; mark the study RUNNING.
-    pub async fn start(&self, id: i64) -> Result<u64, StoreError> {
-        let mut tx = self.pool.begin().await?;
-        let n = sqlx::query("UPDATE trials SET state = 'WAITING', worker = NULL WHERE study_id = ? AND state = 'RUNNING'")
-            .bind(id)
-            .execute(&mut *tx)
-            .await?
-            .rows_affected();
-        sqlx::query(
-            "UPDATE studies SET state = 'RUNNING', started_at = COALESCE(started_at, ?) WHERE id = ? AND state IN ('WAITING', 'RUNNING')",
-        )
+    /// Mark a study RUNNING (a cancelled or finished one stays as it is).
+    pub async fn start(&self, id: i64) -> Result<(), StoreError> {
+        with_pool!(self, pool => {
+            sqlx::query(
+                "UPDATE studies SET state = 'RUNNING', started_at = COALESCE(started_at, $1) WHERE id = $2 AND state IN ('WAITING', 'RUNNING')",
+            )
             .bind(now())
             .bind(id)
-            .execute(&mut *tx)
+            .execute(pool)
             .await?;
-        tx.commit().await?;
-        Ok(n)
+        });
+        Ok(())
     }
 
-    /// Claim up to `limit` WAITING trials (lowest numbers first) in one statement.
+    /// Register (or re-register) a worker and its heartbeat.
+    pub async fn register_worker(&self, name: &str, threads: usize) -> Result<(), StoreError> {
+        let stamp = now();
+        with_pool!(self, pool => {
+            sqlx::query(
+                "INSERT INTO workers (name, host, pid, threads, started_at, heartbeat_at) VALUES ($1, $2, $3, $4, $5, $5)
+                 ON CONFLICT (name) DO UPDATE SET host = excluded.host, pid = excluded.pid, threads = excluded.threads,
+                 started_at = excluded.started_at, heartbeat_at = excluded.heartbeat_at",
+            )
+            .bind(name)
+            .bind(host_key())
+            .bind(std::process::id() as i64)
+            .bind(threads as i64)
+            .bind(&stamp)
+            .execute(pool)
+            .await?;
+        });
+        Ok(())
+    }
+
+    /// Refresh the heartbeat of a worker and of every trial it runs.
+    pub async fn heartbeat(&self, worker: &str) -> Result<(), StoreError> {
+        let stamp = now();
+        with_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            sqlx::query("UPDATE trials SET heartbeat_at = $1 WHERE state = 'RUNNING' AND worker = $2")
+                .bind(&stamp)
+                .bind(worker)
+                .execute(&mut *tx)
+                .await?;
+            sqlx::query("UPDATE workers SET heartbeat_at = $1 WHERE name = $2")
+                .bind(&stamp)
+                .bind(worker)
+                .execute(&mut *tx)
+                .await?;
+            tx.commit().await?;
+        });
+        Ok(())
+    }
+
+    /// Workers with a heartbeat in the last `within`, newest first.
+    pub async fn workers(&self, within: Duration) -> Result<Vec<WorkerRow>, StoreError> {
+        let cutoff = secs(&now()) - within.as_secs_f64();
+        let rows: Vec<WorkerRow> = with_pool!(self, pool => {
+            let rows = sqlx::query(
+                "SELECT name, host, pid, threads, started_at, heartbeat_at, trials_done FROM workers ORDER BY name",
+            )
+            .fetch_all(pool)
+            .await?;
+            rows.iter()
+                .map(|r| {
+                    Ok::<_, StoreError>(WorkerRow {
+                        name: r.try_get(0)?,
+                        host: r.try_get(1)?,
+                        pid: r.try_get(2)?,
+                        threads: r.try_get(3)?,
+                        started_at: r.try_get(4)?,
+                        heartbeat_at: r.try_get(5)?,
+                        trials_done: r.try_get(6)?,
+                    })
+                })
+                .collect::<Result<_, _>>()?
+        });
+        Ok(rows
+            .into_iter()
+            .filter(|w| secs(&w.heartbeat_at) >= cutoff)
+            .collect())
+    }
+
+    /// Claim up to `limit` WAITING trials, lowest study and number first,
+    /// in one atomic statement: of study `only` if given, else of any study
+    /// that is waiting or running. Each claim counts an attempt.
     pub async fn claim(
         &self,
-        id: i64,
+        only: Option<i64>,
         limit: usize,
         worker: &str,
-    ) -> Result<Vec<(i64, Params)>, StoreError> {
-        let rows = sqlx::query(
-            "UPDATE trials SET state = 'RUNNING', started_at = ?1, heartbeat_at = ?1, worker = ?2
-             WHERE id IN (SELECT id FROM trials WHERE study_id = ?3 AND state = 'WAITING' ORDER BY number LIMIT ?4)
-             RETURNING number, params",
-        )
-        .bind(now())
-        .bind(worker)
-        .bind(id)
-        .bind(limit as i64)
-        .fetch_all(&self.pool)
-        .await?;
-        let mut out = Vec::with_capacity(rows.len());
-        for r in rows {
-            let number: i64 = r.get(0);
-            let stored: serde_json::Value = serde_json::from_str(r.get::<&str, _>(1))?;
-            let params: Params = stored
-                .as_object()
-                .map(|m| {
-                    m.iter()
-                        .filter_map(|(k, v)| v["value"].as_f64().map(|x| (k.clone(), x)))
-                        .collect()
-                })
-                .unwrap_or_default();
-            out.push((number, params));
-        }
-        out.sort_by_key(|(n, _)| *n);
+    ) -> Result<Vec<Claimed>, StoreError> {
+        // PostgreSQL: lock the chosen rows and skip rows another worker is
+        // claiming at this instant. SQLite: writers are serialised anyway.
+        let lock = match self.backend {
+            Backend::Sqlite(_) => "",
+            Backend::Postgres(_) => "FOR UPDATE OF t SKIP LOCKED",
+        };
+        let sql = format!(
+            "UPDATE trials SET state = 'RUNNING', started_at = $1, heartbeat_at = $1, worker = $2, attempts = attempts + 1
+             WHERE id IN (SELECT t.id FROM trials t JOIN studies s ON s.id = t.study_id
+                          WHERE t.state = 'WAITING' AND s.state IN ('WAITING', 'RUNNING') AND ($3 = 0 OR t.study_id = $3)
+                          ORDER BY t.study_id, t.number LIMIT $4 {lock})
+             RETURNING study_id, number, params"
+        );
+        let stamp = now();
+        let mut out: Vec<Claimed> = with_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            let rows = sqlx::query(&sql)
+                .bind(&stamp)
+                .bind(worker)
+                .bind(only.unwrap_or(0))
+                .bind(limit as i64)
+                .fetch_all(&mut *tx)
+                .await?;
+            let mut out = Vec::with_capacity(rows.len());
+            for r in &rows {
+                let params: String = r.try_get(2)?;
+                out.push(Claimed {
+                    study_id: r.try_get(0)?,
+                    number: r.try_get(1)?,
+                    params: stored_params(&params)?,
+                });
+            }
+            let mut studies: Vec<i64> = out.iter().map(|c| c.study_id).collect();
+            studies.dedup();
+            for study in studies {
+                sqlx::query(
+                    "UPDATE studies SET state = 'RUNNING', started_at = COALESCE(started_at, $1) WHERE id = $2 AND state = 'WAITING'",
+                )
+                .bind(&stamp)
+                .bind(study)
+                .execute(&mut *tx)
+                .await?;
+            }
+            tx.commit().await?;
+            out
+        });
+        out.sort_by_key(|c| (c.study_id, c.number));
         Ok(out)
     }
 
-    /// Write a batch of outcomes and the study's progress in one transaction.
-    pub async fn complete(&self, id: i64, batch: &[(i64, Outcome)]) -> Result<(), StoreError> {
-        let mut tx = self.pool.begin().await?;
+    /// Write a batch of outcomes, per study, and the studies' progress in
+    /// one transaction. Only trials that `worker` still holds are written
+    /// (a claim the reaper gave away is dropped); returns how many were.
+    pub async fn complete(
+        &self,
+        worker: &str,
+        batch: &[(i64, Vec<(i64, Outcome)>)],
+    ) -> Result<u64, StoreError> {
         let finished = now();
-        let (mut done, mut failed) = (0i64, 0i64);
-        for (number, outcome) in batch {
-            match outcome {
-                Outcome::Complete {
-                    metrics,
-                    artifacts,
-                    wall_ms,
-                } => {
-                    let trial_id: i64 = sqlx::query(
-                        "UPDATE trials SET state = 'COMPLETE', metrics = ?, error = NULL, wall_ms = ?, finished_at = ?
-                         WHERE study_id = ? AND number = ? AND state = 'RUNNING' RETURNING id",
-                    )
-                    .bind(serde_json::to_string(metrics)?)
-                    .bind(wall_ms)
-                    .bind(&finished)
-                    .bind(id)
-                    .bind(number)
-                    .fetch_one(&mut *tx)
-                    .await?
-                    .get(0);
-                    write_artifacts(&mut tx, trial_id, artifacts).await?;
-                    done += 1;
-                }
-                Outcome::Failed { error, wall_ms } => {
-                    sqlx::query(
-                        "UPDATE trials SET state = 'FAIL', error = ?, wall_ms = ?, finished_at = ?
-                         WHERE study_id = ? AND number = ? AND state = 'RUNNING'",
-                    )
-                    .bind(error)
-                    .bind(wall_ms)
-                    .bind(&finished)
-                    .bind(id)
-                    .bind(number)
-                    .execute(&mut *tx)
-                    .await?;
-                    done += 1;
-                    failed += 1;
-                }
+        let mut encoded = Vec::new();
+        for (study, outcomes) in batch {
+            for (number, outcome) in outcomes {
+                let e = match outcome {
+                    Outcome::Complete {
+                        metrics,
+                        artifacts,
+                        wall_ms,
+                    } => (
+                        *study,
+                        *number,
+                        Ok((
+                            serde_json::to_string(metrics)?,
+                            [
+                                serde_json::to_string(&artifacts.te_peaks)?,
+                                serde_json::to_string(&artifacts.accel_peaks)?,
+                                serde_json::to_string(&artifacts.te_trace)?,
+                                serde_json::to_string(&artifacts.te_spectrum)?,
+                            ],
+                        )),
+                        *wall_ms,
+                    ),
+                    Outcome::Failed { error, wall_ms } => {
+                        (*study, *number, Err(error.clone()), *wall_ms)
+                    }
+                };
+                encoded.push(e);
             }
         }
-        sqlx::query("UPDATE studies SET trials_done = trials_done + ?, trials_failed = trials_failed + ? WHERE id = ?")
-            .bind(done)
-            .bind(failed)
-            .bind(id)
-            .execute(&mut *tx)
+        with_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            let mut progress: std::collections::BTreeMap<i64, (i64, i64)> = Default::default();
+            for (study, number, result, wall_ms) in &encoded {
+                let written = match result {
+                    Ok((metrics, artifacts)) => {
+                        let trial: Option<i64> = sqlx::query(
+                            "UPDATE trials SET state = 'COMPLETE', metrics = $1, error = NULL, wall_ms = $2, finished_at = $3
+                             WHERE study_id = $4 AND number = $5 AND state = 'RUNNING' AND worker = $6 RETURNING id",
+                        )
+                        .bind(metrics)
+                        .bind(wall_ms)
+                        .bind(&finished)
+                        .bind(study)
+                        .bind(number)
+                        .bind(worker)
+                        .fetch_optional(&mut *tx)
+                        .await?
+                        .map(|r| r.try_get(0))
+                        .transpose()?;
+                        if let Some(trial) = trial {
+                            sqlx::query(
+                                "INSERT INTO artifacts (trial_id, te_peaks, accel_peaks, te_trace, te_spectrum) VALUES ($1, $2, $3, $4, $5)
+                                 ON CONFLICT (trial_id) DO UPDATE SET te_peaks = excluded.te_peaks, accel_peaks = excluded.accel_peaks,
+                                 te_trace = excluded.te_trace, te_spectrum = excluded.te_spectrum",
+                            )
+                            .bind(trial)
+                            .bind(&artifacts[0])
+                            .bind(&artifacts[1])
+                            .bind(&artifacts[2])
+                            .bind(&artifacts[3])
+                            .execute(&mut *tx)
+                            .await?;
+                        }
+                        trial.map(|_| (1, 0))
+                    }
+                    Err(error) => {
+                        let n = sqlx::query(
+                            "UPDATE trials SET state = 'FAIL', error = $1, wall_ms = $2, finished_at = $3
+                             WHERE study_id = $4 AND number = $5 AND state = 'RUNNING' AND worker = $6",
+                        )
+                        .bind(error)
+                        .bind(wall_ms)
+                        .bind(&finished)
+                        .bind(study)
+                        .bind(number)
+                        .bind(worker)
+                        .execute(&mut *tx)
+                        .await?
+                        .rows_affected();
+                        (n == 1).then_some((1, 1))
+                    }
+                };
+                if let Some((d, f)) = written {
+                    let e = progress.entry(*study).or_default();
+                    e.0 += d;
+                    e.1 += f;
+                }
+            }
+            let mut total = 0i64;
+            for (study, (done, failed)) in &progress {
+                sqlx::query("UPDATE studies SET trials_done = trials_done + $1, trials_failed = trials_failed + $2 WHERE id = $3")
+                    .bind(done)
+                    .bind(failed)
+                    .bind(study)
+                    .execute(&mut *tx)
+                    .await?;
+                total += done;
+            }
+            sqlx::query("UPDATE workers SET trials_done = trials_done + $1, heartbeat_at = $2 WHERE name = $3")
+                .bind(total)
+                .bind(&finished)
+                .bind(worker)
+                .execute(&mut *tx)
+                .await?;
+            tx.commit().await?;
+            Ok(total as u64)
+        })
+    }
+
+    /// One reaper pass: RUNNING trials whose worker is dead go back to
+    /// WAITING, or to FAIL once they have been claimed `max_attempts`
+    /// times. A worker is dead when its trial's heartbeat is older than
+    /// `stale_after`, or at once when it was a process of this host that no
+    /// longer exists. Safe to run from any number of processes at once.
+    pub async fn reap(&self, policy: ReapPolicy) -> Result<Reaped, StoreError> {
+        let stamp = now();
+        let cutoff = secs(&stamp) - policy.stale_after.as_secs_f64();
+        let here = host_key();
+        with_pool!(self, pool => {
+            let rows = sqlx::query(
+                "SELECT t.id, t.study_id, t.worker, t.attempts, t.heartbeat_at, w.host, w.pid
+                 FROM trials t LEFT JOIN workers w ON w.name = t.worker WHERE t.state = 'RUNNING'",
+            )
+            .fetch_all(pool)
             .await?;
-        tx.commit().await?;
-        Ok(())
+            let mut dead = Vec::new();
+            for r in &rows {
+                let heartbeat: Option<String> = r.try_get(4)?;
+                let host: Option<String> = r.try_get(5)?;
+                let pid: Option<i64> = r.try_get(6)?;
+                let stale = heartbeat.as_deref().is_none_or(|h| secs(h) < cutoff);
+                let gone = host.as_deref() == Some(here.as_str())
+                    && pid.is_some_and(|p| p != std::process::id() as i64 && pid_alive(p) == Some(false));
+                if stale || gone {
+                    let worker: Option<String> = r.try_get(2)?;
+                    dead.push((r.try_get::<i64, _>(0)?, r.try_get::<i64, _>(1)?, worker, r.try_get::<i64, _>(3)?));
+                }
+            }
+            let mut reaped = Reaped::default();
+            if dead.is_empty() {
+                return Ok(reaped);
+            }
+            let mut tx = pool.begin().await?;
+            for (trial, study, worker, attempts) in &dead {
+                let who = worker.as_deref().unwrap_or("?");
+                if *attempts >= policy.max_attempts {
+                    let n = sqlx::query(
+                        "UPDATE trials SET state = 'FAIL', error = $1, finished_at = $2
+                         WHERE id = $3 AND state = 'RUNNING' AND worker IS NOT DISTINCT FROM $4",
+                    )
+                    .bind(format!(
+                        "abandoned: its worker was lost {attempts} times (last {who}); retry limit {}",
+                        policy.max_attempts
+                    ))
+                    .bind(&stamp)
+                    .bind(trial)
+                    .bind(worker)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+                    if n == 1 {
+                        sqlx::query("UPDATE studies SET trials_done = trials_done + 1, trials_failed = trials_failed + 1 WHERE id = $1")
+                            .bind(study)
+                            .execute(&mut *tx)
+                            .await?;
+                        reaped.failed += 1;
+                    }
+                } else {
+                    let n = sqlx::query(
+                        "UPDATE trials SET state = 'WAITING', worker = NULL
+                         WHERE id = $1 AND state = 'RUNNING' AND worker IS NOT DISTINCT FROM $2",
+                    )
+                    .bind(trial)
+                    .bind(worker)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+                    reaped.requeued += n;
+                }
+            }
+            tx.commit().await?;
+            Ok(reaped)
+        })
     }
 
     /// Cancel a study that has not finished: `Ok(false)` if it had.
     pub async fn cancel(&self, id: i64) -> Result<bool, StoreError> {
         self.study(id).await?;
-        let n = sqlx::query("UPDATE studies SET state = 'CANCELLED', finished_at = ? WHERE id = ? AND state IN ('WAITING', 'RUNNING')")
-            .bind(now())
-            .bind(id)
-            .execute(&self.pool)
-            .await?
-            .rows_affected();
+        let n = with_pool!(self, pool => {
+            sqlx::query("UPDATE studies SET state = 'CANCELLED', finished_at = $1 WHERE id = $2 AND state IN ('WAITING', 'RUNNING')")
+                .bind(now())
+                .bind(id)
+                .execute(pool)
+                .await?
+                .rows_affected()
+        });
         Ok(n == 1)
     }
 
@@ -289,14 +779,16 @@ impl Store {
         spec: &serde_json::Value,
         result: &serde_json::Value,
     ) -> Result<i64, StoreError> {
-        Ok(sqlx::query("INSERT INTO grade_comparisons (name, spec, result, created_at) VALUES (?, ?, ?, ?) RETURNING id")
-            .bind(name)
-            .bind(spec.to_string())
-            .bind(result.to_string())
-            .bind(now())
-            .fetch_one(&self.pool)
-            .await?
-            .get(0))
+        with_pool!(self, pool => {
+            Ok(sqlx::query("INSERT INTO grade_comparisons (name, spec, result, created_at) VALUES ($1, $2, $3, $4) RETURNING id")
+                .bind(name)
+                .bind(spec.to_string())
+                .bind(result.to_string())
+                .bind(now())
+                .fetch_one(pool)
+                .await?
+                .try_get(0)?)
+        })
     }
 
     /// A stored grade comparison: (name, spec, result).
@@ -304,28 +796,28 @@ impl Store {
         &self,
         id: i64,
     ) -> Result<(String, serde_json::Value, serde_json::Value), StoreError> {
-        let row = sqlx::query("SELECT name, spec, result FROM grade_comparisons WHERE id = ?")
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await?
-            .ok_or(StoreError::NotFound {
-                what: "grade comparison",
-                id,
-            })?;
-        Ok((
-            row.get(0),
-            serde_json::from_str(row.get::<&str, _>(1))?,
-            serde_json::from_str(row.get::<&str, _>(2))?,
-        ))
+        with_pool!(self, pool => {
+            let row = sqlx::query("SELECT name, spec, result FROM grade_comparisons WHERE id = $1")
+                .bind(id)
+                .fetch_optional(pool)
+                .await?
+                .ok_or(StoreError::NotFound {
+                    what: "grade comparison",
+                    id,
+                })?;
+            let (spec, result): (String, String) = (row.try_get(1)?, row.try_get(2)?);
+            Ok((row.try_get(0)?, serde_json::from_str(&spec)?, serde_json::from_str(&result)?))
+        })
     }
 
-    /// Studies a previous process left queued or running, oldest first.
+    /// Studies queued or running, oldest first.
     pub async fn pending_studies(&self) -> Result<Vec<i64>, StoreError> {
-        let rows =
-            sqlx::query("SELECT id FROM studies WHERE state IN ('WAITING', 'RUNNING') ORDER BY id")
-                .fetch_all(&self.pool)
+        with_pool!(self, pool => {
+            let rows = sqlx::query("SELECT id FROM studies WHERE state IN ('WAITING', 'RUNNING') ORDER BY id")
+                .fetch_all(pool)
                 .await?;
-        Ok(rows.iter().map(|r| r.get(0)).collect())
+            rows.iter().map(|r| Ok(r.try_get(0)?)).collect()
+        })
     }
 
     pub async fn state(&self, id: i64) -> Result<String, StoreError> {
@@ -334,25 +826,27 @@ impl Store {
 
     /// Mark the study finished when no trial is left waiting or running.
     pub async fn finish_if_done(&self, id: i64) -> Result<bool, StoreError> {
-        let left: i64 = sqlx::query(
-            "SELECT COUNT(*) FROM trials WHERE study_id = ? AND state IN ('WAITING', 'RUNNING')",
-        )
-        .bind(id)
-        .fetch_one(&self.pool)
-        .await?
-        .get(0);
-        if left == 0 {
-            sqlx::query("UPDATE studies SET state = 'COMPLETE', finished_at = ? WHERE id = ? AND state IN ('WAITING', 'RUNNING')")
-                .bind(now())
-                .bind(id)
-                .execute(&self.pool)
-                .await?;
-        }
-        Ok(left == 0)
+        with_pool!(self, pool => {
+            let left: i64 = sqlx::query(
+                "SELECT COUNT(*) FROM trials WHERE study_id = $1 AND state IN ('WAITING', 'RUNNING')",
+            )
+            .bind(id)
+            .fetch_one(pool)
+            .await?
+            .try_get(0)?;
+            if left == 0 {
+                sqlx::query("UPDATE studies SET state = 'COMPLETE', finished_at = $1 WHERE id = $2 AND state IN ('WAITING', 'RUNNING')")
+                    .bind(now())
+                    .bind(id)
+                    .execute(pool)
+                    .await?;
+            }
+            Ok(left == 0)
+        })
     }
 
     /// One page of a study's trials, sorted in SQL: by number, or by a
-    /// metric (bound as a JSON path, never interpolated) with trials that
+    /// metric (bound as a parameter, never interpolated) with trials that
     /// lack it last. Returns (total, page).
     pub async fn trials_page(
         &self,
@@ -362,104 +856,87 @@ impl Store {
         metric: Option<&str>,
         desc: bool,
     ) -> Result<(i64, Vec<TrialRow>), StoreError> {
-        let total: i64 = sqlx::query("SELECT COUNT(*) FROM trials WHERE study_id = ?")
-            .bind(id)
-            .fetch_one(&self.pool)
-            .await?
-            .get(0);
         let dir = if desc { "DESC" } else { "ASC" };
-        let sql = match metric {
-            Some(_) => format!(
-                "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = ?1
-                 ORDER BY json_extract(metrics, ?2) IS NULL, json_extract(metrics, ?2) {dir}, number LIMIT ?3 OFFSET ?4"
+        // The metric's value as a number, from the stored JSON text.
+        let (value, key) = match self.backend {
+            Backend::Sqlite(_) => (
+                "json_extract(metrics, $2)",
+                metric.map(|m| format!("$.{m}")),
             ),
-            None => format!(
-                "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = ?1 AND ?2 IS NULL
-                 ORDER BY number {dir} LIMIT ?3 OFFSET ?4"
+            Backend::Postgres(_) => (
+                "CAST(CAST(metrics AS jsonb) ->> $2 AS DOUBLE PRECISION)",
+                metric.map(str::to_string),
             ),
         };
-        let path = metric.map(|m| format!("$.{m}"));
-        let rows = sqlx::query(&sql)
-            .bind(id)
-            .bind(path)
-            .bind(limit as i64)
-            .bind(offset as i64)
-            .fetch_all(&self.pool)
-            .await?;
-        let out = rows.iter().map(trial_row).collect::<Result<Vec<_>, _>>()?;
-        Ok((total, out))
+        let sql = match key {
+            Some(_) => format!(
+                "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1
+                 ORDER BY {value} IS NULL, {value} {dir}, number LIMIT $3 OFFSET $4"
+            ),
+            None => format!(
+                "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1
+                 ORDER BY number {dir} LIMIT $2 OFFSET $3"
+            ),
+        };
+        with_pool!(self, pool => {
+            let total: i64 = sqlx::query("SELECT COUNT(*) FROM trials WHERE study_id = $1")
+                .bind(id)
+                .fetch_one(pool)
+                .await?
+                .try_get(0)?;
+            let mut q = sqlx::query(&sql).bind(id);
+            if let Some(key) = &key {
+                q = q.bind(key);
+            }
+            let rows = q.bind(limit as i64).bind(offset as i64).fetch_all(pool).await?;
+            let page = rows.iter().map(|r| trial_row!(r)).collect::<Result<Vec<_>, _>>()?;
+            Ok((total, page))
+        })
     }
 
     pub async fn trials(&self, id: i64) -> Result<Vec<TrialRow>, StoreError> {
-        let rows = sqlx::query("SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = ? ORDER BY number")
-            .bind(id)
-            .fetch_all(&self.pool)
-            .await?;
-        let out = rows.iter().map(trial_row).collect::<Result<Vec<_>, _>>()?;
-        Ok(out)
+        with_pool!(self, pool => {
+            let rows = sqlx::query("SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 ORDER BY number")
+                .bind(id)
+                .fetch_all(pool)
+                .await?;
+            rows.iter().map(|r| trial_row!(r)).collect()
+        })
+    }
+
+    /// Claims per trial number (for audits: a trial run once has 1).
+    pub async fn attempts(&self, id: i64) -> Result<Vec<(i64, i64)>, StoreError> {
+        with_pool!(self, pool => {
+            let rows = sqlx::query("SELECT number, attempts FROM trials WHERE study_id = $1 ORDER BY number")
+                .bind(id)
+                .fetch_all(pool)
+                .await?;
+            rows.iter().map(|r| Ok((r.try_get(0)?, r.try_get(1)?))).collect()
+        })
     }
 
     pub async fn artifacts(&self, id: i64, number: i64) -> Result<Option<Artifacts>, StoreError> {
-        let row = sqlx::query(
-            "SELECT a.te_peaks, a.accel_peaks, a.te_trace, a.te_spectrum FROM artifacts a JOIN trials t ON t.id = a.trial_id
-             WHERE t.study_id = ? AND t.number = ?",
-        )
-        .bind(id)
-        .bind(number)
-        .fetch_optional(&self.pool)
-        .await?;
-        Ok(match row {
-            Some(r) => Some(Artifacts {
-                te_peaks: serde_json::from_str(r.get::<&str, _>(0))?,
-                accel_peaks: serde_json::from_str(r.get::<&str, _>(1))?,
-                te_trace: serde_json::from_str(r.get::<&str, _>(2))?,
-                te_spectrum: serde_json::from_str(r.get::<&str, _>(3))?,
-            }),
-            None => None,
+        with_pool!(self, pool => {
+            let row = sqlx::query(
+                "SELECT a.te_peaks, a.accel_peaks, a.te_trace, a.te_spectrum FROM artifacts a JOIN trials t ON t.id = a.trial_id
+                 WHERE t.study_id = $1 AND t.number = $2",
+            )
+            .bind(id)
+            .bind(number)
+            .fetch_optional(pool)
+            .await?;
+            Ok(match row {
+                Some(r) => {
+                    let text: [String; 4] = [r.try_get(0)?, r.try_get(1)?, r.try_get(2)?, r.try_get(3)?];
+                    Some(Artifacts {
+                        te_peaks: serde_json::from_str(&text[0])?,
+                        accel_peaks: serde_json::from_str(&text[1])?,
+                        te_trace: serde_json::from_str(&text[2])?,
+                        te_spectrum: serde_json::from_str(&text[3])?,
+                    })
+                }
+                None => None,
+            })
         })
-    }
-}
-
-async fn write_artifacts(
-    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
-    trial_id: i64,
-    a: &Artifacts,
-) -> Result<(), StoreError> {
-    sqlx::query("INSERT OR REPLACE INTO artifacts (trial_id, te_peaks, accel_peaks, te_trace, te_spectrum) VALUES (?, ?, ?, ?, ?)")
-        .bind(trial_id)
-        .bind(serde_json::to_string(&a.te_peaks)?)
-        .bind(serde_json::to_string(&a.accel_peaks)?)
-        .bind(serde_json::to_string(&a.te_trace)?)
-        .bind(serde_json::to_string(&a.te_spectrum)?)
-        .execute(&mut **tx)
-        .await?;
-    Ok(())
-}
-
-/// A trial from `SELECT number, state, params, metrics, error, wall_ms`.
-fn trial_row(r: &sqlx::sqlite::SqliteRow) -> Result<TrialRow, StoreError> {
-    let metrics: Option<String> = r.get(3);
-    Ok(TrialRow {
-        number: r.get(0),
-        state: r.get(1),
-        params: serde_json::from_str(r.get::<&str, _>(2))?,
-        metrics: metrics.map(|m| serde_json::from_str(&m)).transpose()?,
-        error: r.get(4),
-        wall_ms: r.get(5),
-    })
-}
-
-fn study_row(r: &sqlx::sqlite::SqliteRow) -> StudyRow {
-    StudyRow {
-        id: r.get(0),
-        name: r.get(1),
-        state: r.get(2),
-        created_at: r.get(3),
-        started_at: r.get(4),
-        finished_at: r.get(5),
-        trials_total: r.get(6),
-        trials_done: r.get(7),
-        trials_failed: r.get(8),
-        spec_json: r.get(9),
     }
 }

@@ -1,11 +1,11 @@
-//! The study runner: claim a batch of WAITING trials, evaluate it on the
-//! rayon pool (off the async runtime, through `spawn_blocking`), write the
-//! batch in one transaction, repeat. Resumable at any point.
+//! Running one study from this process (the worker loop on that study
+//! alone), waiting for a study that other processes run, and the summary
+//! of a stored study. Resumable at any point.
 
+use super::worker::{self, WorkOptions};
 use super::{Store, StoreError};
-use crate::study::{evaluate_all, pareto, Metrics, StudySpec};
+use crate::study::{pareto, Metrics};
 use serde::Serialize;
-use std::sync::Arc;
 use std::time::Instant;
 
 /// Progress after each batch.
@@ -39,7 +39,9 @@ pub struct BestTrial {
     pub metrics: Metrics,
 }
 
-/// Run (or resume) a study to completion on `threads` threads.
+/// Run (or resume) a study to completion on `threads` threads of this
+/// process, beside any workers that share the database. Returns when no
+/// trial is left waiting or running (or the study is cancelled).
 pub async fn run_study(
     store: &Store,
     id: i64,
@@ -47,57 +49,85 @@ pub async fn run_study(
     mut on_progress: impl FnMut(Progress),
 ) -> Result<Summary, StoreError> {
     let started = Instant::now();
-    let row = store.study(id).await?;
-    let spec: Arc<StudySpec> = Arc::new(row.spec()?);
-    let pool = Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.max(1))
-            .build()
-            .expect("a rayon pool builds"),
-    );
-    let mut db = std::time::Duration::ZERO;
-    let t = Instant::now();
+    store.study(id).await?;
     store.start(id).await?;
-    db += t.elapsed();
-    let batch = (threads.max(1) * 8).max(8);
-    let worker = format!("pid-{}", std::process::id());
-    let (mut done, mut failed) = (row.trials_done, row.trials_failed);
-    loop {
-        let t = Instant::now();
-        if store.state(id).await? == "CANCELLED" {
-            db += t.elapsed();
-            break;
+    let mut opts = WorkOptions::new(threads);
+    opts.only = Some(id);
+    let (_stop, stop) = tokio::sync::watch::channel(false);
+    // Progress is read from the study row after each batch, so it counts
+    // the trials of every worker on this study, not only ours.
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<()>();
+    let run = async {
+        let r = worker::work(store, &opts, stop, |_| {
+            let _ = tx.send(());
+        })
+        .await;
+        drop(tx);
+        r
+    };
+    let reporter = async {
+        while rx.recv().await.is_some() {
+            if let Ok(r) = store.study(id).await {
+                on_progress(Progress {
+                    total: r.trials_total,
+                    done: r.trials_done,
+                    failed: r.trials_failed,
+                    elapsed_s: started.elapsed().as_secs_f64(),
+                });
+            }
         }
-        let claimed = store.claim(id, batch, &worker).await?;
-        db += t.elapsed();
-        if claimed.is_empty() {
-            break;
-        }
-        let (spec2, pool2) = (spec.clone(), pool.clone());
-        let outcomes = tokio::task::spawn_blocking(move || evaluate_all(&pool2, &spec2, &claimed))
-            .await
-            .expect("trial evaluation does not panic");
-        let t = Instant::now();
-        store.complete(id, &outcomes).await?;
-        db += t.elapsed();
-        done += outcomes.len() as i64;
-        failed += outcomes
-            .iter()
-            .filter(|(_, o)| matches!(o, crate::study::Outcome::Failed { .. }))
-            .count() as i64;
-        on_progress(Progress {
-            total: row.trials_total,
-            done,
-            failed,
-            elapsed_s: started.elapsed().as_secs_f64(),
-        });
-    }
-    let t = Instant::now();
-    store.finish_if_done(id).await?;
-    db += t.elapsed();
+    };
+    let (report, ()) = tokio::join!(run, reporter);
+    let report = report?;
     let mut summary = summarise(store, id).await?;
     summary.wall_s = started.elapsed().as_secs_f64();
-    summary.db_s = db.as_secs_f64();
+    summary.db_s = report.db_s;
+    Ok(summary)
+}
+
+/// Wait while other processes (`feedopt work`) run a submitted study;
+/// `on_progress` after each change. Returns its summary once it is
+/// finished or cancelled.
+pub async fn wait_for_study(
+    store: &Store,
+    id: i64,
+    mut on_progress: impl FnMut(Progress, usize),
+) -> Result<Summary, StoreError> {
+    let started = Instant::now();
+    let mut seen = (-1, -1);
+    loop {
+        let row = match store.study(id).await {
+            Ok(row) => row,
+            Err(e) if e.is_transient() => {
+                tracing::warn!("study {id}: {e}; retrying");
+                tokio::time::sleep(std::time::Duration::from_secs(1)).await;
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        if (row.trials_done, row.trials_failed) != seen {
+            seen = (row.trials_done, row.trials_failed);
+            let workers = store
+                .workers(std::time::Duration::from_secs(30))
+                .await
+                .map_or(0, |w| w.len());
+            on_progress(
+                Progress {
+                    total: row.trials_total,
+                    done: row.trials_done,
+                    failed: row.trials_failed,
+                    elapsed_s: started.elapsed().as_secs_f64(),
+                },
+                workers,
+            );
+        }
+        if !matches!(row.state.as_str(), "WAITING" | "RUNNING") {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(250)).await;
+    }
+    let mut summary = summarise(store, id).await?;
+    summary.wall_s = started.elapsed().as_secs_f64();
     Ok(summary)
 }
 

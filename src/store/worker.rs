@@ -1,0 +1,319 @@
+//! The worker loop shared by `feedopt work` (any study, until stopped) and
+//! the local runner of `study run` and `serve` (one study, until it ends):
+//! claim a batch of WAITING trials in one statement, evaluate it on the
+//! rayon pool (off the async runtime, through `spawn_blocking`), write the
+//! batch in one transaction, repeat. A heartbeat task refreshes the claim
+//! while trials run; the reaper runs every few seconds.
+//!
+//! The database going away (restart, failover, network) is not an error
+//! here: every call that fails for a transient reason is retried with a
+//! capped exponential back-off, and evaluated results are kept in memory
+//! until they are written, so a restart of the database costs time, never
+//! work. Only a permanent error (a bad query, corrupt data) ends the loop.
+
+use super::{Claimed, ReapPolicy, Store, StoreError};
+use crate::study::{evaluate_all, Outcome, StudySpec};
+use std::collections::HashMap;
+use std::future::Future;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+
+/// How a worker runs.
+#[derive(Debug, Clone)]
+pub struct WorkOptions {
+    /// Name in `trials.worker` and `workers.name`; unique per process.
+    pub name: String,
+    pub threads: usize,
+    /// Trials per claim.
+    pub batch: usize,
+    /// Only this study, until it is finished or cancelled; else any study,
+    /// until stopped.
+    pub only: Option<i64>,
+    /// With `only == None`: stop when no study has a waiting trial.
+    pub exit_when_idle: bool,
+    /// Pause between claims when there is nothing to claim.
+    pub poll: Duration,
+    pub heartbeat: Duration,
+    /// How often this worker runs the reaper.
+    pub reap_every: Duration,
+    pub reap: ReapPolicy,
+}
+
+impl WorkOptions {
+    pub fn new(threads: usize) -> Self {
+        let threads = threads.max(1);
+        Self {
+            name: default_worker_name(),
+            threads,
+            batch: threads * 8,
+            only: None,
+            exit_when_idle: false,
+            poll: Duration::from_millis(500),
+            heartbeat: Duration::from_secs(5),
+            reap_every: Duration::from_secs(5),
+            reap: ReapPolicy::default(),
+        }
+    }
+}
+
+/// `HOST-PID`: unique per live process on a network of machines.
+pub fn default_worker_name() -> String {
+    let key = super::host_key();
+    let host = key.split(' ').next().unwrap_or("localhost");
+    format!("{host}-{}", std::process::id())
+}
+
+/// One written batch.
+#[derive(Debug, Clone, Copy)]
+pub struct BatchDone {
+    /// Trials written in this batch (claims the reaper gave away are not).
+    pub written: u64,
+    pub studies: usize,
+}
+
+/// What a worker did until it stopped.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct WorkReport {
+    pub worker: String,
+    pub trials_written: u64,
+    pub batches: u64,
+    pub requeued: u64,
+    pub reaped_failed: u64,
+    /// Transient database errors that were retried.
+    pub retries: u64,
+    pub wall_s: f64,
+    /// Time in database calls, s.
+    pub db_s: f64,
+}
+
+/// Retry `op` while it fails transiently (or until `stop`), backing off
+/// from 100 ms to 5 s. `Ok(None)` means stopped before it succeeded.
+async fn retry<T, F, Fut>(
+    what: &str,
+    stop: &mut watch::Receiver<bool>,
+    report: &mut WorkReport,
+    mut op: F,
+) -> Result<Option<T>, StoreError>
+where
+    F: FnMut() -> Fut,
+    Fut: Future<Output = Result<T, StoreError>>,
+{
+    let mut wait = Duration::from_millis(100);
+    let started = Instant::now();
+    loop {
+        let t = Instant::now();
+        let result = op().await;
+        report.db_s += t.elapsed().as_secs_f64();
+        match result {
+            Ok(v) => {
+                if started.elapsed() > Duration::from_secs(1) {
+                    tracing::info!(
+                        "{what}: the database answers again after {:.1} s",
+                        started.elapsed().as_secs_f64()
+                    );
+                }
+                return Ok(Some(v));
+            }
+            Err(e) if e.is_transient() => {
+                report.retries += 1;
+                tracing::warn!("{what}: {e}; retrying in {} ms", wait.as_millis());
+                if sleep_or_stop(stop, wait).await {
+                    return Ok(None);
+                }
+                wait = (wait * 2).min(Duration::from_secs(5));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+/// Sleep; true when `stop` was raised meanwhile.
+async fn sleep_or_stop(stop: &mut watch::Receiver<bool>, d: Duration) -> bool {
+    if *stop.borrow() {
+        return true;
+    }
+    tokio::select! {
+        _ = tokio::time::sleep(d) => *stop.borrow(),
+        _ = stop.changed() => true,
+    }
+}
+
+/// Run the worker loop until it is stopped (or its study ends, with
+/// `only`). `on_batch` is called after each written batch.
+pub async fn work(
+    store: &Store,
+    opts: &WorkOptions,
+    mut stop: watch::Receiver<bool>,
+    mut on_batch: impl FnMut(BatchDone),
+) -> Result<WorkReport, StoreError> {
+    let started = Instant::now();
+    let mut report = WorkReport {
+        worker: opts.name.clone(),
+        ..Default::default()
+    };
+    let pool = Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(opts.threads.max(1))
+            .build()
+            .expect("a rayon pool builds"),
+    );
+    if retry("register", &mut stop, &mut report, || {
+        store.register_worker(&opts.name, opts.threads)
+    })
+    .await?
+    .is_none()
+    {
+        return Ok(report);
+    }
+    let beat = {
+        let (store, name, every) = (store.clone(), opts.name.clone(), opts.heartbeat);
+        tokio::spawn(async move {
+            loop {
+                tokio::time::sleep(every).await;
+                if let Err(e) = store.heartbeat(&name).await {
+                    tracing::warn!("heartbeat: {e}");
+                }
+            }
+        })
+    };
+    let result = work_loop(store, opts, &mut stop, &mut report, &pool, &mut on_batch).await;
+    beat.abort();
+    report.wall_s = started.elapsed().as_secs_f64();
+    result.map(|()| report)
+}
+
+async fn work_loop(
+    store: &Store,
+    opts: &WorkOptions,
+    stop: &mut watch::Receiver<bool>,
+    report: &mut WorkReport,
+    pool: &Arc<rayon::ThreadPool>,
+    on_batch: &mut impl FnMut(BatchDone),
+) -> Result<(), StoreError> {
+    let mut specs: HashMap<i64, Result<Arc<StudySpec>, String>> = HashMap::new();
+    let mut last_reap: Option<Instant> = None;
+    loop {
+        if *stop.borrow() {
+            return Ok(());
+        }
+        if last_reap.is_none_or(|t| t.elapsed() >= opts.reap_every) {
+            last_reap = Some(Instant::now());
+            let Some(r) = retry("reap", stop, report, || store.reap(opts.reap)).await? else {
+                return Ok(());
+            };
+            if r.requeued + r.failed > 0 {
+                tracing::info!(
+                    "reaper: {} trials of lost workers re-queued, {} failed at the retry limit",
+                    r.requeued,
+                    r.failed
+                );
+            }
+            report.requeued += r.requeued;
+            report.reaped_failed += r.failed;
+        }
+        let Some(claimed) = retry("claim", stop, report, || {
+            store.claim(opts.only, opts.batch, &opts.name)
+        })
+        .await?
+        else {
+            return Ok(());
+        };
+        if claimed.is_empty() {
+            match opts.only {
+                Some(id) => {
+                    // Nothing left to claim: done once no other worker
+                    // still runs a trial of it (or when it is cancelled).
+                    let Some(finished) =
+                        retry("finish", stop, report, || store.finish_if_done(id)).await?
+                    else {
+                        return Ok(());
+                    };
+                    let Some(state) = retry("state", stop, report, || store.state(id)).await?
+                    else {
+                        return Ok(());
+                    };
+                    if finished || !matches!(state.as_str(), "WAITING" | "RUNNING") {
+                        return Ok(());
+                    }
+                }
+                None if opts.exit_when_idle => return Ok(()),
+                None => {}
+            }
+            if sleep_or_stop(stop, opts.poll).await {
+                return Ok(());
+            }
+            continue;
+        }
+        // Group by study (a claim may span two) and evaluate each group
+        // with its spec; a spec that cannot be read fails its trials.
+        let mut groups: Vec<(i64, Vec<Claimed>)> = Vec::new();
+        for c in claimed {
+            match groups.last_mut() {
+                Some((s, g)) if *s == c.study_id => g.push(c),
+                _ => groups.push((c.study_id, vec![c])),
+            }
+        }
+        let mut batch: Vec<(i64, Vec<(i64, Outcome)>)> = Vec::with_capacity(groups.len());
+        for (study, trials) in groups {
+            let spec = match specs.get(&study) {
+                Some(spec) => spec.clone(),
+                None => {
+                    let spec = match retry("study", stop, report, || store.study(study)).await {
+                        Ok(None) => return Ok(()),
+                        Ok(Some(row)) => row
+                            .spec()
+                            .map(Arc::new)
+                            .map_err(|e| format!("study spec: {e}")),
+                        Err(e @ StoreError::NotFound { .. }) => Err(e.to_string()),
+                        Err(e) => return Err(e),
+                    };
+                    specs.insert(study, spec.clone());
+                    spec
+                }
+            };
+            let outcomes = match spec {
+                Ok(spec) => {
+                    let pool = pool.clone();
+                    let input: Vec<_> = trials.into_iter().map(|c| (c.number, c.params)).collect();
+                    tokio::task::spawn_blocking(move || evaluate_all(&pool, &spec, &input))
+                        .await
+                        .expect("trial evaluation catches panics")
+                }
+                Err(error) => trials
+                    .iter()
+                    .map(|c| {
+                        (
+                            c.number,
+                            Outcome::Failed {
+                                error: error.clone(),
+                                wall_ms: 0.0,
+                            },
+                        )
+                    })
+                    .collect(),
+            };
+            batch.push((study, outcomes));
+        }
+        // Results are kept until written, whatever the database does; a
+        // stop request does not drop them either.
+        let (_keep, mut never) = watch::channel(false);
+        let written = retry("write results", &mut never, report, || {
+            store.complete(&opts.name, &batch)
+        })
+        .await?
+        .unwrap_or(0);
+        for (study, _) in &batch {
+            retry("finish", &mut never, report, || {
+                store.finish_if_done(*study)
+            })
+            .await?;
+        }
+        report.trials_written += written;
+        report.batches += 1;
+        on_batch(BatchDone {
+            written,
+            studies: batch.len(),
+        });
+    }
+}

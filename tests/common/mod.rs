@@ -1,0 +1,2 @@
+//! Helpers shared by test binaries (and benches, by path).
+pub mod pg;

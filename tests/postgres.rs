@@ -1,0 +1,474 @@
+//! The shared store on a real PostgreSQL server, with `feedopt work`
+//! processes as the workers: a worker killed with SIGKILL mid-study, claim
+//! races between 8 workers, the database restarted mid-study, the reaper's
+//! retry limit, and the same results as on SQLite.
+//!
+//! The server is the one `.ci/run` starts, or one started here (see
+//! `common/pg.rs`); the tests take turns, since one of them restarts it.
+
+mod common;
+
+use common::pg::Pg;
+use feedopt::store::{ReapPolicy, Store};
+use feedopt::study::{sample, StudySpec};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn feedopt() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_feedopt"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("work-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A light study (1.5 s simulated per trial) over gear and grade.
+fn spec_json(trials: usize, seed: u64) -> String {
+    format!(
+        r#"{{"name":"shared","scenario":{{"duration_s":1.5}},
+            "gear":{{"helix_deg":{{"range":[12,28]}},"grade":{{"choices":[5,6,7]}}}},
+            "objectives":[{{"metric":"te_rms_um","direction":"min"}},{{"metric":"cost","direction":"min"}}],
+            "sampler":{{"kind":"lhs","trials":{trials},"seed":{seed}}},
+            "grade_costs":{{"5":110,"6":80,"7":60}}}}"#
+    )
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+struct Worker(Child);
+
+impl Worker {
+    fn start(url: &str, name: &str, extra: &[&str], log: &std::path::Path) -> Worker {
+        let log = std::fs::File::create(log).unwrap();
+        let child = feedopt()
+            .args([
+                "work",
+                "--db",
+                url,
+                "--threads",
+                "1",
+                "--worker-id",
+                name,
+                "--poll-ms",
+                "50",
+            ])
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap();
+        Worker(child)
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Per trial: (state, attempts, metrics) from the store.
+fn audit(url: &str, id: i64) -> (Vec<(String, i64, Option<BTreeMap<String, f64>>)>, Value) {
+    rt().block_on(async {
+        let store = Store::open(url).await.unwrap();
+        let trials = store.trials(id).await.unwrap();
+        let attempts = store.attempts(id).await.unwrap();
+        let row = store.study(id).await.unwrap();
+        store.close().await;
+        assert_eq!(trials.len(), attempts.len());
+        let rows = trials
+            .into_iter()
+            .zip(attempts)
+            .map(|(t, (n, a))| {
+                assert_eq!(t.number, n);
+                (t.state, a, t.metrics)
+            })
+            .collect();
+        (rows, serde_json::to_value(&row).unwrap())
+    })
+}
+
+/// The same study on a fresh SQLite file with the local runner.
+fn sqlite_metrics(dir: &std::path::Path, spec: &str) -> Vec<Option<BTreeMap<String, f64>>> {
+    let url = format!("sqlite://{}", dir.join("reference.db").display());
+    rt().block_on(async {
+        let store = Store::open(&url).await.unwrap();
+        let s: StudySpec = serde_json::from_str(spec).unwrap();
+        let id = store.create_study(&s, &sample(&s)).await.unwrap();
+        feedopt::store::runner::run_study(&store, id, 2, |_| {})
+            .await
+            .unwrap();
+        store
+            .trials(id)
+            .await
+            .unwrap()
+            .into_iter()
+            .map(|t| t.metrics)
+            .collect()
+    })
+}
+
+fn wait_until(what: &str, limit: Duration, mut done: impl FnMut() -> bool) {
+    let deadline = Instant::now() + limit;
+    while !done() {
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn trials_done(url: &str, id: i64) -> i64 {
+    rt().block_on(async {
+        match Store::open(url).await {
+            Ok(store) => {
+                let n = store.study(id).await.map_or(-1, |r| r.trials_done);
+                store.close().await;
+                n
+            }
+            Err(_) => -1,
+        }
+    })
+}
+
+/// `feedopt serve --no-local-workers` on port 0.
+struct Service {
+    child: Child,
+    addr: String,
+}
+
+impl Service {
+    fn start(url: &str) -> Service {
+        let mut child = feedopt()
+            .args([
+                "serve",
+                "--no-local-workers",
+                "--bind",
+                "127.0.0.1:0",
+                "--db",
+                url,
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .env_remove("FEEDOPT_TOKEN")
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        assert!(line.contains("no local workers"), "{line}");
+        let addr = line
+            .split("http://")
+            .nth(1)
+            .and_then(|s| s.split('/').next())
+            .unwrap_or_else(|| panic!("{line}"))
+            .to_string();
+        Service { child, addr }
+    }
+
+    fn request(&self, method: &str, path: &str, body: Option<&str>) -> (u16, Value) {
+        let mut s = TcpStream::connect(&self.addr).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+        let mut req = format!(
+            "{method} {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n",
+            self.addr
+        );
+        match body {
+            Some(b) => req.push_str(&format!(
+                "Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{b}",
+                b.len()
+            )),
+            None => req.push_str("\r\n"),
+        }
+        s.write_all(req.as_bytes()).unwrap();
+        let mut raw = String::new();
+        let _ = s.read_to_string(&mut raw);
+        let status: u16 = raw
+            .split(' ')
+            .nth(1)
+            .and_then(|c| c.parse().ok())
+            .unwrap_or(0);
+        let body = raw.split_once("\r\n\r\n").map_or("", |(_, b)| b);
+        (status, serde_json::from_str(body).unwrap_or(Value::Null))
+    }
+}
+
+impl Drop for Service {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Every trial COMPLETE, claimed once except `rerun_at_most` of them
+/// (those a killed worker held), with the metrics of the SQLite run.
+fn assert_exactly_once(
+    url: &str,
+    id: i64,
+    dir: &std::path::Path,
+    spec: &str,
+    rerun_at_most: usize,
+) -> usize {
+    let (rows, study) = audit(url, id);
+    let total = rows.len() as i64;
+    assert_eq!(study["state"], "COMPLETE", "{study}");
+    assert_eq!(study["trials_done"], total, "{study}");
+    assert_eq!(study["trials_failed"], 0, "{study}");
+    assert!(rows
+        .iter()
+        .all(|(s, a, m)| s == "COMPLETE" && *a >= 1 && m.is_some()));
+    let rerun = rows.iter().filter(|(_, a, _)| *a > 1).count();
+    assert!(
+        rerun <= rerun_at_most,
+        "{rerun} trials were claimed more than once"
+    );
+    let reference = sqlite_metrics(dir, spec);
+    let got: Vec<_> = rows.into_iter().map(|(_, _, m)| m).collect();
+    assert_eq!(got, reference, "PostgreSQL and SQLite runs differ");
+    rerun
+}
+
+#[test]
+fn three_workers_one_killed_with_sigkill_every_trial_completed_once() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(pg) = Pg::get("kill") else { return };
+    let url = pg.database("feedopt_kill");
+    let dir = temp_dir("kill");
+    let spec = spec_json(150, 3);
+    let service = Service::start(&url);
+    let (status, created) = service.request("POST", "/v1/studies", Some(&spec));
+    assert_eq!(status, 202, "{created}");
+    let id = created["id"].as_i64().unwrap();
+    let workers: Vec<Worker> = (0..3)
+        .map(|k| {
+            Worker::start(
+                &url,
+                &format!("w{k}"),
+                &["--batch", "4"],
+                &dir.join(format!("w{k}.log")),
+            )
+        })
+        .collect();
+    let mut workers: Vec<Option<Worker>> = workers.into_iter().map(Some).collect();
+    wait_until("30 trials", Duration::from_secs(120), || {
+        trials_done(&url, id) >= 30
+    });
+    let mut victim = workers[1].take().unwrap();
+    victim.0.kill().unwrap(); // SIGKILL, mid-batch
+    victim.0.wait().unwrap();
+    let at_kill = trials_done(&url, id);
+    assert!(at_kill < 150, "the study ended before the kill ({at_kill})");
+    wait_until("the study to finish", Duration::from_secs(180), || {
+        service.request("GET", &format!("/v1/studies/{id}"), None).1["state"] == "done"
+    });
+    let (_, live) = service.request("GET", "/v1/workers", None);
+    assert_eq!(live["backend"], "postgres", "{live}");
+    // Sorting by a metric happens in PostgreSQL's SQL: check the order.
+    let (status, page) = service.request(
+        "GET",
+        &format!("/v1/studies/{id}/trials?sort=te_rms_um&limit=150"),
+        None,
+    );
+    assert_eq!(status, 200, "{page}");
+    let rms: Vec<f64> = page["trials"]
+        .as_array()
+        .unwrap_or_else(|| panic!("{page}"))
+        .iter()
+        .map(|t| t["metrics"]["te_rms_um"].as_f64().unwrap())
+        .collect();
+    assert_eq!(rms.len(), 150);
+    assert!(
+        rms.windows(2).all(|w| w[0] <= w[1]),
+        "not sorted by te_rms_um"
+    );
+    let rerun = assert_exactly_once(&url, id, &dir, &spec, 4);
+    eprintln!(
+        "killed w1 at {at_kill}/150 trials; {rerun} of its claimed trials re-run by the others"
+    );
+    drop(workers);
+}
+
+#[test]
+fn claim_races_8_workers_200_trials_no_trial_run_twice() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(pg) = Pg::get("race") else { return };
+    let url = pg.database("feedopt_race");
+    let dir = temp_dir("race");
+    let spec = spec_json(200, 5);
+    let id = rt().block_on(async {
+        let store = Store::open(&url).await.unwrap();
+        let s: StudySpec = serde_json::from_str(&spec).unwrap();
+        store.create_study(&s, &sample(&s)).await.unwrap()
+    });
+    // One trial per claim maximises the contention on the claim statement.
+    let mut workers: Vec<Worker> = (0..8)
+        .map(|k| {
+            Worker::start(
+                &url,
+                &format!("r{k}"),
+                &["--batch", "1", "--exit-when-idle"],
+                &dir.join(format!("r{k}.log")),
+            )
+        })
+        .collect();
+    for w in &mut workers {
+        let status = w.0.wait().unwrap();
+        assert!(status.success(), "a worker failed: {status}");
+    }
+    let rerun = assert_exactly_once(&url, id, &dir, &spec, 0);
+    assert_eq!(rerun, 0);
+    let per_worker = rt().block_on(async {
+        let store = Store::open(&url).await.unwrap();
+        store.workers(Duration::from_secs(600)).await.unwrap()
+    });
+    let counts: Vec<i64> = per_worker.iter().map(|w| w.trials_done).collect();
+    assert_eq!(counts.iter().sum::<i64>(), 200, "{counts:?}");
+    assert!(
+        counts.iter().filter(|c| **c > 0).count() >= 2,
+        "one worker took everything: {counts:?}"
+    );
+    eprintln!("trials per worker: {counts:?}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn database_restarted_mid_study_workers_recover() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(pg) = Pg::get("restart") else { return };
+    let url = pg.database("feedopt_restart");
+    let dir = temp_dir("restart");
+    let spec = spec_json(150, 9);
+    let service = Service::start(&url);
+    let (status, created) = service.request("POST", "/v1/studies", Some(&spec));
+    assert_eq!(status, 202, "{created}");
+    let id = created["id"].as_i64().unwrap();
+    let workers: Vec<Worker> = (0..3)
+        .map(|k| {
+            Worker::start(
+                &url,
+                &format!("d{k}"),
+                &["--batch", "4"],
+                &dir.join(format!("d{k}.log")),
+            )
+        })
+        .collect();
+    wait_until("30 trials", Duration::from_secs(120), || {
+        trials_done(&url, id) >= 30
+    });
+    pg.restart();
+    let after = trials_done(&url, id);
+    assert!(after < 150, "the study ended before the restart ({after})");
+    wait_until("the study to finish", Duration::from_secs(180), || {
+        service.request("GET", &format!("/v1/studies/{id}"), None).1["state"] == "done"
+    });
+    // The workers lived through it: none was reaped, no trial ran twice.
+    assert_exactly_once(&url, id, &dir, &spec, 0);
+    let retried = (0..3)
+        .filter(|k| {
+            std::fs::read_to_string(dir.join(format!("d{k}.log")))
+                .unwrap_or_default()
+                .contains("retrying")
+        })
+        .count();
+    assert!(retried >= 1, "no worker noticed the restart");
+    drop(workers);
+    std::fs::remove_dir_all(dir).ok();
+}
+
+/// The reaper on both backends: a worker on another machine stops
+/// heartbeating; its trials come back, and fail at the retry limit.
+#[test]
+fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = temp_dir("reap");
+    let mut urls = vec![format!("sqlite://{}", dir.join("reap.db").display())];
+    let pg = Pg::get("reap");
+    if let Some(pg) = &pg {
+        urls.push(pg.database("feedopt_reap"));
+    }
+    for url in urls {
+        rt().block_on(async {
+            let store = Store::open(&url).await.unwrap();
+            let s: StudySpec = serde_json::from_str(&spec_json(3, 1)).unwrap();
+            let id = store.create_study(&s, &sample(&s)).await.unwrap();
+            let policy = ReapPolicy {
+                stale_after: Duration::from_millis(300),
+                max_attempts: 2,
+            };
+            // "ghost" never registered: only its heartbeat can tell.
+            let first = store.claim(Some(id), 2, "ghost").await.unwrap();
+            assert_eq!(first.iter().map(|c| c.number).collect::<Vec<_>>(), [0, 1]);
+            assert_eq!(
+                store.reap(policy).await.unwrap().requeued,
+                0,
+                "{url}: fresh claims are not stale"
+            );
+            tokio::time::sleep(Duration::from_millis(400)).await;
+            let r = store.reap(policy).await.unwrap();
+            assert_eq!((r.requeued, r.failed), (2, 0), "{url}");
+            // A late result of the lost claim is not written.
+            let late = vec![(
+                id,
+                vec![(
+                    0,
+                    feedopt::study::Outcome::Failed {
+                        error: "late".into(),
+                        wall_ms: 1.0,
+                    },
+                )],
+            )];
+            assert_eq!(store.complete("ghost", &late).await.unwrap(), 0, "{url}");
+            let second = store.claim(Some(id), 3, "ghost").await.unwrap();
+            assert_eq!(second.len(), 3, "{url}");
+            tokio::time::sleep(Duration::from_millis(400)).await;
+            let r = store.reap(policy).await.unwrap();
+            // Trials 0 and 1 were claimed twice: failed; trial 2 once: re-queued.
+            assert_eq!((r.requeued, r.failed), (1, 2), "{url}");
+            let trials = store.trials(id).await.unwrap();
+            let states: Vec<&str> = trials.iter().map(|t| t.state.as_str()).collect();
+            assert_eq!(states, ["FAIL", "FAIL", "WAITING"], "{url}");
+            assert!(
+                trials[0]
+                    .error
+                    .as_deref()
+                    .unwrap()
+                    .contains("retry limit 2"),
+                "{url}"
+            );
+            let row = store.study(id).await.unwrap();
+            assert_eq!((row.trials_done, row.trials_failed), (2, 2), "{url}");
+            assert_eq!(
+                store.attempts(id).await.unwrap(),
+                [(0, 2), (1, 2), (2, 1)],
+                "{url}"
+            );
+            // Sorting by a metric in SQL behaves alike: trials without it last.
+            let (total, page) = store
+                .trials_page(id, 0, 10, Some("te_rms_um"), false)
+                .await
+                .unwrap();
+            assert_eq!((total, page.len()), (3, 3), "{url}");
+            store.close().await;
+        });
+    }
+    drop(pg);
+    std::fs::remove_dir_all(dir).ok();
+}
