@@ -29,7 +29,13 @@ fn free_port() -> u16 {
 }
 
 impl Pg {
+    /// The server for tests: `.ci/run`'s, or a fast (fsync off) one.
     pub fn get(test: &str) -> Option<Pg> {
+        Self::get_with(test, "-c fsync=off")
+    }
+
+    /// As [`Pg::get`], with these server options for a server started here.
+    pub fn get_with(test: &str, pg_opts: &str) -> Option<Pg> {
         if let (Ok(url), Ok(dir)) = (
             std::env::var("FEEDOPT_TEST_PG_URL"),
             std::env::var("FEEDOPT_TEST_PG_DIR"),
@@ -48,7 +54,7 @@ impl Pg {
             .arg("start")
             .arg(&dir)
             .arg(free_port().to_string())
-            .env("PG_OPTS", "-c fsync=off")
+            .env("PG_OPTS", pg_opts)
             .output();
         match out {
             Ok(o) if o.status.success() => Some(Pg {
