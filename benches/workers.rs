@@ -77,7 +77,8 @@ fn main() {
         let (done, trial_ms) = rt.block_on(async {
             let row = store.study(id).await.unwrap();
             let trials = store.trials(id).await.unwrap();
-            let ms: f64 = trials.iter().filter_map(|t| t.wall_ms).sum::<f64>() / trials.len() as f64;
+            let ms: f64 =
+                trials.iter().filter_map(|t| t.wall_ms).sum::<f64>() / trials.len() as f64;
             store.close().await;
             (row.trials_done, ms)
         });
@@ -100,7 +101,9 @@ fn main() {
         let store = Store::open(&sqlite).await.unwrap();
         let s = spec(n_trials);
         let id = store.create_study(&s, &sample(&s)).await.unwrap();
-        feedopt::store::runner::run_study(&store, id, cores, |_| {}).await.unwrap()
+        feedopt::store::runner::run_study(&store, id, cores, |_| {})
+            .await
+            .unwrap()
     });
     println!(
         "for comparison, study run on SQLite with {cores} threads in one process: {:.1} trials/s",
@@ -111,10 +114,17 @@ fn main() {
     // 2. The database's cost per trial, without evaluation.
     let s = spec(1);
     let one = sample(&s).remove(0);
-    let Outcome::Complete { metrics, artifacts, .. } = evaluate(&s, &one) else {
+    let Outcome::Complete {
+        metrics, artifacts, ..
+    } = evaluate(&s, &one)
+    else {
         panic!("the bench trial fails")
     };
-    let outcome = Outcome::Complete { metrics, artifacts, wall_ms: 1.0 };
+    let outcome = Outcome::Complete {
+        metrics,
+        artifacts,
+        wall_ms: 1.0,
+    };
     for (clients, batch) in [(1usize, 1usize), (1, 8), (4, 8)] {
         let url = pg.database(&format!("bench_db_{clients}_{batch}"));
         let per_client = 1600 / clients;
@@ -133,13 +143,15 @@ fn main() {
                         let mut n = 0;
                         while n < per_client {
                             let t = Instant::now();
-                            let got: Vec<Claimed> = store.claim(Some(id), batch, &name).await.unwrap();
+                            let got: Vec<Claimed> =
+                                store.claim(Some(id), batch, &name).await.unwrap();
                             claims.push(t.elapsed().as_secs_f64() * 1e3);
                             if got.is_empty() {
                                 break;
                             }
                             n += got.len();
-                            let done: Vec<(i64, Outcome)> = got.iter().map(|c| (c.number, outcome.clone())).collect();
+                            let done: Vec<(i64, Outcome)> =
+                                got.iter().map(|c| (c.number, outcome.clone())).collect();
                             let t = Instant::now();
                             store.complete(&name, &[(id, done)]).await.unwrap();
                             writes.push(t.elapsed().as_secs_f64() * 1e3);

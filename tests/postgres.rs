@@ -460,6 +460,15 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
                 [(0, 2), (1, 2), (2, 1)],
                 "{url}"
             );
+            // A worker restarted under the same name gives up its
+            // predecessor's claims at once, whatever their heartbeat.
+            assert_eq!(store.claim(Some(id), 1, "phoenix").await.unwrap().len(), 1);
+            store.register_worker("phoenix", 1).await.unwrap();
+            let patient = ReapPolicy {
+                stale_after: Duration::from_secs(3600),
+                max_attempts: 3,
+            };
+            assert_eq!(store.reap(patient).await.unwrap().requeued, 1, "{url}");
             // Sorting by a metric in SQL behaves alike: trials without it last.
             let (total, page) = store
                 .trials_page(id, 0, 10, Some("te_rms_um"), false)

@@ -436,10 +436,18 @@ impl Store {
         Ok(())
     }
 
-    /// Register (or re-register) a worker and its heartbeat.
+    /// Register (or re-register) a worker and its heartbeat. Trials still
+    /// RUNNING under this name belong to a previous process of the same
+    /// name, which is gone: they are marked stale for the next reap (which
+    /// re-queues them, or fails them at the retry limit).
     pub async fn register_worker(&self, name: &str, threads: usize) -> Result<(), StoreError> {
         let stamp = now();
         with_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            sqlx::query("UPDATE trials SET heartbeat_at = '0' WHERE state = 'RUNNING' AND worker = $1")
+                .bind(name)
+                .execute(&mut *tx)
+                .await?;
             sqlx::query(
                 "INSERT INTO workers (name, host, pid, threads, started_at, heartbeat_at) VALUES ($1, $2, $3, $4, $5, $5)
                  ON CONFLICT (name) DO UPDATE SET host = excluded.host, pid = excluded.pid, threads = excluded.threads,
@@ -450,8 +458,9 @@ impl Store {
             .bind(std::process::id() as i64)
             .bind(threads as i64)
             .bind(&stamp)
-            .execute(pool)
+            .execute(&mut *tx)
             .await?;
+            tx.commit().await?;
         });
         Ok(())
     }
