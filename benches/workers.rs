@@ -120,13 +120,27 @@ fn main() {
     else {
         panic!("the bench trial fails")
     };
-    let outcome = Outcome::Complete {
-        metrics,
+    let plot_kb = (serde_json::to_string(&artifacts).unwrap().len() as f64) / 1e3;
+    let full = Outcome::Complete {
+        metrics: metrics.clone(),
         artifacts,
         wall_ms: 1.0,
     };
-    for (clients, batch) in [(1usize, 1usize), (1, 8), (4, 8)] {
-        let url = pg.database(&format!("bench_db_{clients}_{batch}"));
+    let bare = Outcome::Complete {
+        metrics,
+        artifacts: Default::default(),
+        wall_ms: 1.0,
+    };
+    println!("plot data per trial: {plot_kb:.1} kB of JSON");
+    for (clients, batch, plots) in [
+        (1usize, 1usize, true),
+        (1, 8, true),
+        (4, 8, true),
+        (1, 8, false),
+        (4, 8, false),
+    ] {
+        let outcome = if plots { full.clone() } else { bare.clone() };
+        let url = pg.database(&format!("bench_db_{clients}_{batch}_{plots}"));
         let per_client = 1600 / clients;
         let results = rt.block_on(async {
             let store = Store::open(&url).await.unwrap();
@@ -175,8 +189,9 @@ fn main() {
         claims.sort_by(f64::total_cmp);
         writes.sort_by(f64::total_cmp);
         println!(
-            "database only, {clients} client(s), batches of {batch}: claim p50 {:.2} ms p99 {:.2} ms; \
+            "database only, {clients} client(s), batches of {batch}, {}: claim p50 {:.2} ms p99 {:.2} ms; \
              write p50 {:.2} ms p99 {:.2} ms; {:.3} ms of database latency per trial; {:.0} trials/s handed out and written",
+            if plots { "with plot data" } else { "no plot data" },
             quantile(&claims, 0.5),
             quantile(&claims, 0.99),
             quantile(&writes, 0.5),

@@ -86,8 +86,10 @@ impl Drop for Worker {
     }
 }
 
-/// Per trial: (state, attempts, metrics) from the store.
-fn audit(url: &str, id: i64) -> (Vec<(String, i64, Option<BTreeMap<String, f64>>)>, Value) {
+type Metrics = Option<BTreeMap<String, f64>>;
+
+/// Per trial: (state, attempts, metrics) from the store, and the study row.
+fn audit(url: &str, id: i64) -> (Vec<(String, i64, Metrics)>, Value) {
     rt().block_on(async {
         let store = Store::open(url).await.unwrap();
         let trials = store.trials(id).await.unwrap();
@@ -108,7 +110,7 @@ fn audit(url: &str, id: i64) -> (Vec<(String, i64, Option<BTreeMap<String, f64>>
 }
 
 /// The same study on a fresh SQLite file with the local runner.
-fn sqlite_metrics(dir: &std::path::Path, spec: &str) -> Vec<Option<BTreeMap<String, f64>>> {
+fn sqlite_metrics(dir: &std::path::Path, spec: &str) -> Vec<Metrics> {
     let url = format!("sqlite://{}", dir.join("reference.db").display());
     rt().block_on(async {
         let store = Store::open(&url).await.unwrap();

@@ -269,6 +269,41 @@ pub async fn index(State(state): State<AppState>) -> Result<Html<String>, ApiErr
     if rows.is_empty() {
         body.push_str("<p>No studies yet: POST a study spec to <code>/v1/studies</code>.</p>");
     }
+    // Who runs the trials: this process, or `feedopt work` processes.
+    let workers = state
+        .store
+        .workers(std::time::Duration::from_secs(super::api::WORKER_LIVE_S))
+        .await?;
+    let _ = write!(
+        body,
+        "<h2>Workers</h2><p>Database: {}. {}</p>",
+        state.store.backend(),
+        if state.local_workers {
+            "Studies run in this process, one at a time."
+        } else {
+            "This service runs no trials; <code>feedopt work</code> processes do."
+        }
+    );
+    if workers.is_empty() {
+        body.push_str("<p>No worker has sent a heartbeat in the last minute.</p>");
+    } else {
+        body.push_str("<table><tr><th>worker</th><th>threads</th><th>trials done</th><th>last heartbeat</th></tr>");
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+        for w in &workers {
+            let ago = now - w.heartbeat_at.parse::<f64>().unwrap_or(now);
+            let _ = write!(
+                body,
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0} s ago</td></tr>",
+                esc(&w.name),
+                w.threads,
+                w.trials_done,
+                ago.max(0.0)
+            );
+        }
+        body.push_str("</table>");
+    }
     Ok(page("feedopt studies", running, &body))
 }
 

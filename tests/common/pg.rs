@@ -46,8 +46,9 @@ impl Pg {
                 owned: false,
             });
         }
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-            .join(format!("pg-{test}-{}", std::process::id()));
+        // Under the system's temp directory, which the `postgres` user can
+        // reach (a checkout under /root may not be).
+        let dir = std::env::temp_dir().join(format!("feedopt-pg-{test}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let out = Command::new("bash")
             .arg(script())
