@@ -483,3 +483,28 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
     drop(pg);
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn a_missing_database_is_created_and_migrated_once_by_concurrent_openers() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(pg) = Pg::get("create") else { return };
+    let url = pg.database("feedopt_create");
+    let fresh = format!("{}_new", url);
+    rt().block_on(async {
+        // Four processes' worth of openers race to create and migrate it.
+        let opens: Vec<_> = (0..4)
+            .map(|_| {
+                let fresh = fresh.clone();
+                tokio::spawn(async move { Store::open(&fresh).await })
+            })
+            .collect();
+        for o in opens {
+            let store = o.await.unwrap().unwrap();
+            let (applied, known) = store.migrations().await.unwrap();
+            assert_eq!(applied as usize, known);
+            assert_eq!(known, feedopt::store::POSTGRES_MIGRATOR.iter().count());
+            assert_eq!(store.backend(), "postgres");
+            store.close().await;
+        }
+    });
+}

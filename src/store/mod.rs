@@ -271,13 +271,40 @@ macro_rules! study_row {
     }};
 }
 
+/// CREATE DATABASE for a URL whose database does not exist yet; another
+/// process creating it at the same moment is not an error.
+async fn create_pg_database(options: &PgConnectOptions) -> Result<(), StoreError> {
+    use sqlx::Connection;
+    let name = options.get_database().unwrap_or("feedopt").to_string();
+    let mut admin =
+        sqlx::postgres::PgConnection::connect_with(&options.clone().database("postgres")).await?;
+    let quoted = format!("\"{}\"", name.replace('"', "\"\""));
+    let result = sqlx::query(&format!("CREATE DATABASE {quoted}"))
+        .execute(&mut admin)
+        .await;
+    let _ = admin.close().await;
+    match result {
+        Ok(_) => {
+            tracing::info!("created database {name}");
+            Ok(())
+        }
+        // duplicate_database, or the catalog's unique index when two
+        // creators race.
+        Err(sqlx::Error::Database(e)) if matches!(e.code().as_deref(), Some("42P04" | "23505")) => {
+            Ok(())
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
 /// Trials inserted per statement when a study is created (3 parameters
 /// each, under SQLite's oldest limit of 999).
 const INSERT_CHUNK: usize = 300;
 
 impl Store {
-    /// Open and migrate: `sqlite://FILE` (created if missing) or
-    /// `postgres://...` (the database must exist).
+    /// Open and migrate: `sqlite://FILE` or `postgres://USER@HOST/DB`,
+    /// each created if missing (PostgreSQL: when the user may create
+    /// databases).
     pub async fn open(url: &str) -> Result<Self, StoreError> {
         let backend = if url.starts_with("sqlite:") {
             let options = SqliteConnectOptions::from_str(url)?
@@ -298,15 +325,24 @@ impl Store {
             // Small, recycled pool: idle connections close after 30 s and
             // every connection after 10 min; each is pinged before use, so
             // connections broken by a database restart are replaced.
-            let pool = PgPoolOptions::new()
-                .max_connections(PG_POOL_CONNECTIONS)
-                .min_connections(0)
-                .acquire_timeout(Duration::from_secs(10))
-                .idle_timeout(Duration::from_secs(30))
-                .max_lifetime(Duration::from_secs(600))
-                .test_before_acquire(true)
-                .connect_with(options)
-                .await?;
+            let pool_options = || {
+                PgPoolOptions::new()
+                    .max_connections(PG_POOL_CONNECTIONS)
+                    .min_connections(0)
+                    .acquire_timeout(Duration::from_secs(10))
+                    .idle_timeout(Duration::from_secs(30))
+                    .max_lifetime(Duration::from_secs(600))
+                    .test_before_acquire(true)
+            };
+            let pool = match pool_options().connect_with(options.clone()).await {
+                Err(sqlx::Error::Database(e)) if e.code().as_deref() == Some("3D000") => {
+                    // No such database: create it (from the maintenance
+                    // database), then connect again.
+                    create_pg_database(&options).await?;
+                    pool_options().connect_with(options).await?
+                }
+                other => other?,
+            };
             POSTGRES_MIGRATOR.run(&pool).await?;
             Backend::Postgres(pool)
         } else {
