@@ -101,13 +101,14 @@ where
 {
     let mut wait = Duration::from_millis(100);
     let started = Instant::now();
+    let retries_before = report.retries;
     loop {
         let t = Instant::now();
         let result = op().await;
         report.db_s += t.elapsed().as_secs_f64();
         match result {
             Ok(v) => {
-                if started.elapsed() > Duration::from_secs(1) {
+                if report.retries > retries_before {
                     tracing::info!(
                         "{what}: the database answers again after {:.1} s",
                         started.elapsed().as_secs_f64()
