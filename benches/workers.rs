@@ -152,7 +152,10 @@ fn main() {
                     let (store, outcome) = (store.clone(), outcome.clone());
                     tokio::spawn(async move {
                         let name = format!("db-{c}");
-                        store.register_worker(&name, 1).await.unwrap();
+                        store
+                            .register_worker(&name, 1, Duration::from_secs(30))
+                            .await
+                            .unwrap();
                         let (mut claims, mut writes) = (Vec::new(), Vec::new());
                         let mut n = 0;
                         while n < per_client {

@@ -9,7 +9,7 @@
 mod common;
 
 use common::pg::Pg;
-use feedopt::store::{ReapPolicy, Store};
+use feedopt::store::{ReapPolicy, ReapScope, Reaped, Store};
 use feedopt::study::{sample, StudySpec};
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -147,6 +147,16 @@ fn trials_done(url: &str, id: i64) -> i64 {
             }
             Err(_) => -1,
         }
+    })
+}
+
+/// Trials written per worker name.
+fn per_worker(url: &str) -> BTreeMap<String, i64> {
+    rt().block_on(async {
+        let store = Store::open(url).await.unwrap();
+        let w = store.workers(Duration::from_secs(600)).await.unwrap();
+        store.close().await;
+        w.into_iter().map(|w| (w.name, w.trials_done)).collect()
     })
 }
 
@@ -376,6 +386,7 @@ fn database_restarted_mid_study_workers_recover() {
         trials_done(&url, id) >= 30
     });
     pg.restart();
+    let at_restart = per_worker(&url);
     let after = trials_done(&url, id);
     assert!(after < 150, "the study ended before the restart ({after})");
     wait_until("the study to finish", Duration::from_secs(180), || {
@@ -383,14 +394,16 @@ fn database_restarted_mid_study_workers_recover() {
     });
     // The workers lived through it: none was reaped, no trial ran twice.
     assert_exactly_once(&url, id, &dir, &spec, 0);
-    let retried = (0..3)
-        .filter(|k| {
-            std::fs::read_to_string(dir.join(format!("d{k}.log")))
-                .unwrap_or_default()
-                .contains("retrying")
-        })
-        .count();
-    assert!(retried >= 1, "no worker noticed the restart");
+    // Every worker went on writing trials after the restart.
+    let after_counts = per_worker(&url);
+    for (name, n) in &after_counts {
+        let before = at_restart.get(name).copied().unwrap_or(0);
+        assert!(
+            *n > before,
+            "{name} wrote nothing after the restart ({before} -> {n})"
+        );
+    }
+    eprintln!("restart at {after}/150 trials; trials per worker at the restart {at_restart:?}, at the end {after_counts:?}");
     drop(workers);
     std::fs::remove_dir_all(dir).ok();
 }
@@ -418,13 +431,22 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
             // "ghost" never registered: only its heartbeat can tell.
             let first = store.claim(Some(id), 2, "ghost").await.unwrap();
             assert_eq!(first.iter().map(|c| c.number).collect::<Vec<_>>(), [0, 1]);
+            let all = ReapScope::All { stale: true };
             assert_eq!(
-                store.reap(policy).await.unwrap().requeued,
+                store.reap(policy, all).await.unwrap().requeued,
                 0,
                 "{url}: fresh claims are not stale"
             );
             tokio::time::sleep(Duration::from_millis(400)).await;
-            let r = store.reap(policy).await.unwrap();
+            // Right after an outage of its own, a reaper judges nobody by
+            // heartbeats.
+            let grace = ReapScope::All { stale: false };
+            assert_eq!(
+                store.reap(policy, grace).await.unwrap(),
+                Reaped::default(),
+                "{url}"
+            );
+            let r = store.reap(policy, all).await.unwrap();
             assert_eq!((r.requeued, r.failed), (2, 0), "{url}");
             // A late result of the lost claim is not written.
             let late = vec![(
@@ -441,7 +463,7 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
             let second = store.claim(Some(id), 3, "ghost").await.unwrap();
             assert_eq!(second.len(), 3, "{url}");
             tokio::time::sleep(Duration::from_millis(400)).await;
-            let r = store.reap(policy).await.unwrap();
+            let r = store.reap(policy, all).await.unwrap();
             // Trials 0 and 1 were claimed twice: failed; trial 2 once: re-queued.
             assert_eq!((r.requeued, r.failed), (1, 2), "{url}");
             let trials = store.trials(id).await.unwrap();
@@ -465,12 +487,30 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
             // A worker restarted under the same name gives up its
             // predecessor's claims at once, whatever their heartbeat.
             assert_eq!(store.claim(Some(id), 1, "phoenix").await.unwrap().len(), 1);
-            store.register_worker("phoenix", 1).await.unwrap();
+            store
+                .register_worker("phoenix", 1, Duration::from_secs(3600))
+                .await
+                .unwrap();
             let patient = ReapPolicy {
                 stale_after: Duration::from_secs(3600),
                 max_attempts: 3,
             };
-            assert_eq!(store.reap(patient).await.unwrap().requeued, 1, "{url}");
+            assert_eq!(store.reap(patient, all).await.unwrap().requeued, 1, "{url}");
+            // A worker releases what it still holds before it claims (here
+            // a third claim: the limit); the study's last trial failing
+            // finishes the study.
+            assert_eq!(store.claim(Some(id), 1, "phoenix").await.unwrap().len(), 1);
+            let r = store
+                .reap(patient, ReapScope::Mine("phoenix"))
+                .await
+                .unwrap();
+            assert_eq!((r.requeued, r.failed), (0, 1), "{url}");
+            let row = store.study(id).await.unwrap();
+            assert_eq!(
+                (row.state.as_str(), row.trials_done, row.trials_failed),
+                ("COMPLETE", 3, 3),
+                "{url}"
+            );
             // Sorting by a metric in SQL behaves alike: trials without it last.
             let (total, page) = store
                 .trials_page(id, 0, 10, Some("te_rms_um"), false)

@@ -13,5 +13,7 @@ CREATE TABLE IF NOT EXISTS workers (
     threads      INTEGER NOT NULL,
     started_at   TEXT NOT NULL,
     heartbeat_at TEXT NOT NULL,
+    -- The heartbeat deadline this worker declared, s.
+    stale_after_s REAL NOT NULL DEFAULT 30,
     trials_done  INTEGER NOT NULL DEFAULT 0
 );

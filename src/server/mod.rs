@@ -247,16 +247,28 @@ pub async fn build(
     // Workers on other machines may die; their trials come back here too.
     let reaper = store.clone();
     tokio::spawn(async move {
+        let policy = crate::store::ReapPolicy::default();
+        // Judge nobody by heartbeats until the database has answered us
+        // for a whole deadline: after an outage, live workers first need
+        // the chance to heartbeat.
+        let mut trouble: Option<std::time::Instant> = None;
         loop {
             tokio::time::sleep(std::time::Duration::from_secs(REAP_EVERY_S)).await;
-            match reaper.reap(crate::store::ReapPolicy::default()).await {
+            let stale = trouble.is_none_or(|t| t.elapsed() >= policy.stale_after);
+            match reaper
+                .reap(policy, crate::store::ReapScope::All { stale })
+                .await
+            {
                 Ok(r) if r.requeued + r.failed > 0 => tracing::info!(
                     "reaper: {} trials of lost workers re-queued, {} failed at the retry limit",
                     r.requeued,
                     r.failed
                 ),
                 Ok(_) => {}
-                Err(e) => tracing::warn!("reaper: {e}"),
+                Err(e) => {
+                    trouble = Some(std::time::Instant::now());
+                    tracing::warn!("reaper: {e}");
+                }
             }
         }
     });

@@ -64,13 +64,20 @@ fn transient(e: &sqlx::Error) -> bool {
         | sqlx::Error::PoolTimedOut
         | sqlx::Error::PoolClosed
         | sqlx::Error::WorkerCrashed
-        | sqlx::Error::Protocol(_)
-        | sqlx::Error::Tls(_) => true,
-        // PostgreSQL: operator intervention (57P01 admin shutdown ...) and
-        // connection exceptions (08...); SQLite: busy (5) or locked (6).
-        sqlx::Error::Database(db) => db
-            .code()
-            .is_some_and(|c| c.starts_with("57P") || c.starts_with("08") || c == "5" || c == "6"),
+        | sqlx::Error::Protocol(_) => true,
+        sqlx::Error::Database(db) => db.code().is_some_and(|c| {
+            // PostgreSQL: operator intervention (57P01 admin shutdown, ...),
+            // connection exceptions (08...), deadlock and serialization
+            // failures (40P01, 40001: the transaction rolled back whole),
+            // read-only after a failover (25006).
+            c.starts_with("57P")
+                || c.starts_with("08")
+                || c == "40P01"
+                || c == "40001"
+                || c == "25006"
+                // SQLite: busy (5) or locked (6), and their extended codes.
+                || c.parse::<i32>().is_ok_and(|n| matches!(n & 0xff, 5 | 6))
+        }),
         _ => false,
     }
 }
@@ -179,6 +186,19 @@ impl Default for ReapPolicy {
             max_attempts: 3,
         }
     }
+}
+
+/// Which RUNNING trials a reaper pass looks at.
+#[derive(Debug, Clone, Copy)]
+pub enum ReapScope<'a> {
+    /// Every worker's: those of dead local processes, and with `stale`
+    /// those whose heartbeat is past its deadline. Callers pass
+    /// `stale: false` until their own connection has been healthy for a
+    /// whole deadline, so that after a database outage live workers get
+    /// the chance to heartbeat before anyone is judged by it.
+    All { stale: bool },
+    /// This worker's own leftovers (a claim whose answer it lost).
+    Mine(&'a str),
 }
 
 /// A worker as registered, with its last heartbeat.
@@ -476,7 +496,12 @@ impl Store {
     /// RUNNING under this name belong to a previous process of the same
     /// name, which is gone: they are marked stale for the next reap (which
     /// re-queues them, or fails them at the retry limit).
-    pub async fn register_worker(&self, name: &str, threads: usize) -> Result<(), StoreError> {
+    pub async fn register_worker(
+        &self,
+        name: &str,
+        threads: usize,
+        stale_after: Duration,
+    ) -> Result<(), StoreError> {
         let stamp = now();
         with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
@@ -485,15 +510,16 @@ impl Store {
                 .execute(&mut *tx)
                 .await?;
             sqlx::query(
-                "INSERT INTO workers (name, host, pid, threads, started_at, heartbeat_at) VALUES ($1, $2, $3, $4, $5, $5)
+                "INSERT INTO workers (name, host, pid, threads, started_at, heartbeat_at, stale_after_s) VALUES ($1, $2, $3, $4, $5, $5, $6)
                  ON CONFLICT (name) DO UPDATE SET host = excluded.host, pid = excluded.pid, threads = excluded.threads,
-                 started_at = excluded.started_at, heartbeat_at = excluded.heartbeat_at",
+                 started_at = excluded.started_at, heartbeat_at = excluded.heartbeat_at, stale_after_s = excluded.stale_after_s",
             )
             .bind(name)
             .bind(host_key())
             .bind(std::process::id() as i64)
             .bind(threads as i64)
             .bind(&stamp)
+            .bind(stale_after.as_secs_f64())
             .execute(&mut *tx)
             .await?;
             tx.commit().await?;
@@ -729,31 +755,59 @@ impl Store {
 
     /// One reaper pass: RUNNING trials whose worker is dead go back to
     /// WAITING, or to FAIL once they have been claimed `max_attempts`
-    /// times. A worker is dead when its trial's heartbeat is older than
-    /// `stale_after`, or at once when it was a process of this host that no
-    /// longer exists. Safe to run from any number of processes at once.
-    pub async fn reap(&self, policy: ReapPolicy) -> Result<Reaped, StoreError> {
+    /// times; a study left with nothing waiting or running is finished.
+    ///
+    /// With [`ReapScope::All`], a worker is dead when it was a process of
+    /// this host that no longer exists, or (with `stale`) when its trial's
+    /// heartbeat is older than the worker's own declared deadline (else
+    /// the policy's). [`ReapScope::Mine`] releases what `worker` itself
+    /// still holds, which it calls before each claim: a worker holds nothing
+    /// between batches, so anything left is a claim whose answer it lost.
+    ///
+    /// Safe from any number of processes at once: each update re-checks
+    /// the row is as it was read (state, worker, attempts, heartbeat), and
+    /// rows are locked in id order.
+    pub async fn reap(
+        &self,
+        policy: ReapPolicy,
+        scope: ReapScope<'_>,
+    ) -> Result<Reaped, StoreError> {
         let stamp = now();
-        let cutoff = secs(&stamp) - policy.stale_after.as_secs_f64();
         let here = host_key();
+        let (filter, mine) = match scope {
+            ReapScope::All { .. } => ("", None),
+            ReapScope::Mine(name) => ("AND t.worker = $1", Some(name)),
+        };
+        let sql = format!(
+            "SELECT t.id, t.study_id, t.worker, t.attempts, t.heartbeat_at, w.host, w.pid, w.stale_after_s
+             FROM trials t LEFT JOIN workers w ON w.name = t.worker WHERE t.state = 'RUNNING' {filter} ORDER BY t.id"
+        );
         with_pool!(self, pool => {
-            let rows = sqlx::query(
-                "SELECT t.id, t.study_id, t.worker, t.attempts, t.heartbeat_at, w.host, w.pid
-                 FROM trials t LEFT JOIN workers w ON w.name = t.worker WHERE t.state = 'RUNNING'",
-            )
-            .fetch_all(pool)
-            .await?;
+            let mut q = sqlx::query(&sql);
+            if let Some(name) = mine {
+                q = q.bind(name);
+            }
+            let rows = q.fetch_all(pool).await?;
             let mut dead = Vec::new();
             for r in &rows {
                 let heartbeat: Option<String> = r.try_get(4)?;
                 let host: Option<String> = r.try_get(5)?;
                 let pid: Option<i64> = r.try_get(6)?;
-                let stale = heartbeat.as_deref().is_none_or(|h| secs(h) < cutoff);
-                let gone = host.as_deref() == Some(here.as_str())
-                    && pid.is_some_and(|p| p != std::process::id() as i64 && pid_alive(p) == Some(false));
-                if stale || gone {
+                let deadline: Option<f64> = r.try_get(7)?;
+                let is_dead = match scope {
+                    ReapScope::Mine(_) => true,
+                    ReapScope::All { stale } => {
+                        let window = deadline.unwrap_or(policy.stale_after.as_secs_f64());
+                        let is_stale = stale
+                            && heartbeat.as_deref().is_none_or(|h| secs(h) < secs(&stamp) - window);
+                        let gone = host.as_deref() == Some(here.as_str())
+                            && pid.is_some_and(|p| p != std::process::id() as i64 && pid_alive(p) == Some(false));
+                        is_stale || gone
+                    }
+                };
+                if is_dead {
                     let worker: Option<String> = r.try_get(2)?;
-                    dead.push((r.try_get::<i64, _>(0)?, r.try_get::<i64, _>(1)?, worker, r.try_get::<i64, _>(3)?));
+                    dead.push((r.try_get::<i64, _>(0)?, r.try_get::<i64, _>(1)?, worker, r.try_get::<i64, _>(3)?, heartbeat));
                 }
             }
             let mut reaped = Reaped::default();
@@ -761,42 +815,61 @@ impl Store {
                 return Ok(reaped);
             }
             let mut tx = pool.begin().await?;
-            for (trial, study, worker, attempts) in &dead {
+            let mut failed_in: std::collections::BTreeMap<i64, i64> = Default::default();
+            for (trial, study, worker, attempts, heartbeat) in &dead {
                 let who = worker.as_deref().unwrap_or("?");
+                // Only if the row is still exactly the claim that was read.
+                const SAME: &str = "state = 'RUNNING' AND worker IS NOT DISTINCT FROM $2 AND attempts = $3 AND heartbeat_at IS NOT DISTINCT FROM $4";
                 if *attempts >= policy.max_attempts {
-                    let n = sqlx::query(
-                        "UPDATE trials SET state = 'FAIL', error = $1, finished_at = $2
-                         WHERE id = $3 AND state = 'RUNNING' AND worker IS NOT DISTINCT FROM $4",
-                    )
+                    let n = sqlx::query(&format!(
+                        "UPDATE trials SET state = 'FAIL', error = $5, finished_at = $6 WHERE id = $1 AND {SAME}"
+                    ))
+                    .bind(trial)
+                    .bind(worker)
+                    .bind(attempts)
+                    .bind(heartbeat)
                     .bind(format!(
                         "abandoned: its worker was lost {attempts} times (last {who}); retry limit {}",
                         policy.max_attempts
                     ))
                     .bind(&stamp)
-                    .bind(trial)
-                    .bind(worker)
                     .execute(&mut *tx)
                     .await?
                     .rows_affected();
                     if n == 1 {
-                        sqlx::query("UPDATE studies SET trials_done = trials_done + 1, trials_failed = trials_failed + 1 WHERE id = $1")
-                            .bind(study)
-                            .execute(&mut *tx)
-                            .await?;
+                        *failed_in.entry(*study).or_default() += 1;
                         reaped.failed += 1;
                     }
                 } else {
-                    let n = sqlx::query(
-                        "UPDATE trials SET state = 'WAITING', worker = NULL
-                         WHERE id = $1 AND state = 'RUNNING' AND worker IS NOT DISTINCT FROM $2",
-                    )
+                    let n = sqlx::query(&format!(
+                        "UPDATE trials SET state = 'WAITING', worker = NULL WHERE id = $1 AND {SAME}"
+                    ))
                     .bind(trial)
                     .bind(worker)
+                    .bind(attempts)
+                    .bind(heartbeat)
                     .execute(&mut *tx)
                     .await?
                     .rows_affected();
                     reaped.requeued += n;
                 }
+            }
+            for (study, n) in &failed_in {
+                sqlx::query("UPDATE studies SET trials_done = trials_done + $1, trials_failed = trials_failed + $1 WHERE id = $2")
+                    .bind(n)
+                    .bind(study)
+                    .execute(&mut *tx)
+                    .await?;
+                // Its last trial may have been this one: nobody else would
+                // notice that it is finished.
+                sqlx::query(
+                    "UPDATE studies SET state = 'COMPLETE', finished_at = $1 WHERE id = $2 AND state IN ('WAITING', 'RUNNING')
+                     AND NOT EXISTS (SELECT 1 FROM trials WHERE study_id = $2 AND state IN ('WAITING', 'RUNNING'))",
+                )
+                .bind(&stamp)
+                .bind(study)
+                .execute(&mut *tx)
+                .await?;
             }
             tx.commit().await?;
             Ok(reaped)

@@ -11,7 +11,7 @@
 //! until they are written, so a restart of the database costs time, never
 //! work. Only a permanent error (a bad query, corrupt data) ends the loop.
 
-use super::{Claimed, ReapPolicy, Store, StoreError};
+use super::{Claimed, ReapPolicy, ReapScope, Store, StoreError};
 use crate::study::{evaluate_all, Outcome, StudySpec};
 use std::collections::HashMap;
 use std::future::Future;
@@ -85,6 +85,27 @@ pub struct WorkReport {
     pub wall_s: f64,
     /// Time in database calls, s.
     pub db_s: f64,
+    /// When a database call last failed transiently (the reaper judges
+    /// nobody by heartbeats until a whole deadline has passed since).
+    #[serde(skip)]
+    pub trouble: Option<Instant>,
+    #[serde(skip)]
+    beat_trouble: Option<Arc<std::sync::Mutex<Option<Instant>>>>,
+}
+
+impl WorkReport {
+    /// Whether this process has reached the database without a failure
+    /// for at least `window`.
+    fn healthy_for(&self, window: Duration) -> bool {
+        let beat = self
+            .beat_trouble
+            .as_ref()
+            .and_then(|t| *t.lock().expect("trouble lock"));
+        [self.trouble, beat]
+            .into_iter()
+            .flatten()
+            .all(|t| t.elapsed() >= window)
+    }
 }
 
 /// Retry `op` while it fails transiently (or until `stop`), backing off
@@ -118,6 +139,7 @@ where
             }
             Err(e) if e.is_transient() => {
                 report.retries += 1;
+                report.trouble = Some(Instant::now());
                 tracing::warn!("{what}: {e}; retrying in {} ms", wait.as_millis());
                 if sleep_or_stop(stop, wait).await {
                     return Ok(None);
@@ -160,24 +182,29 @@ pub async fn work(
             .expect("a rayon pool builds"),
     );
     if retry("register", &mut stop, &mut report, || {
-        store.register_worker(&opts.name, opts.threads)
+        store.register_worker(&opts.name, opts.threads, opts.reap.stale_after)
     })
     .await?
     .is_none()
     {
         return Ok(report);
     }
+    // Three heartbeats fit in the deadline, so one lost beat is no death.
+    let every = opts.heartbeat.min(opts.reap.stale_after / 3);
+    let beat_trouble = Arc::new(std::sync::Mutex::new(None::<Instant>));
     let beat = {
-        let (store, name, every) = (store.clone(), opts.name.clone(), opts.heartbeat);
+        let (store, name, trouble) = (store.clone(), opts.name.clone(), beat_trouble.clone());
         tokio::spawn(async move {
             loop {
                 tokio::time::sleep(every).await;
                 if let Err(e) = store.heartbeat(&name).await {
                     tracing::warn!("heartbeat: {e}");
+                    *trouble.lock().expect("trouble lock") = Some(Instant::now());
                 }
             }
         })
     };
+    report.beat_trouble = Some(beat_trouble);
     let result = work_loop(store, opts, &mut stop, &mut report, &pool, &mut on_batch).await;
     beat.abort();
     report.wall_s = started.elapsed().as_secs_f64();
@@ -200,7 +227,12 @@ async fn work_loop(
         }
         if last_reap.is_none_or(|t| t.elapsed() >= opts.reap_every) {
             last_reap = Some(Instant::now());
-            let Some(r) = retry("reap", stop, report, || store.reap(opts.reap)).await? else {
+            let stale = report.healthy_for(opts.reap.stale_after);
+            let Some(r) = retry("reap", stop, report, || {
+                store.reap(opts.reap, ReapScope::All { stale })
+            })
+            .await?
+            else {
                 return Ok(());
             };
             if r.requeued + r.failed > 0 {
@@ -213,6 +245,19 @@ async fn work_loop(
             report.requeued += r.requeued;
             report.reaped_failed += r.failed;
         }
+        // Between batches this worker holds nothing: anything still
+        // RUNNING under its name is a claim whose answer was lost (the
+        // connection dropped after the commit) and would otherwise be
+        // heartbeated forever. Give it back, within the retry limit.
+        let Some(own) = retry("release", stop, report, || {
+            store.reap(opts.reap, ReapScope::Mine(&opts.name))
+        })
+        .await?
+        else {
+            return Ok(());
+        };
+        report.requeued += own.requeued;
+        report.reaped_failed += own.failed;
         let Some(claimed) = retry("claim", stop, report, || {
             store.claim(opts.only, opts.batch, &opts.name)
         })
