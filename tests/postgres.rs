@@ -258,6 +258,35 @@ fn assert_exactly_once(
     rerun
 }
 
+/// The service without local workers, a study of `spec` submitted to it,
+/// and three workers (`{prefix}0..2`, batches of 4) running it; returns
+/// once 30 trials are done.
+fn shared_study(
+    url: &str,
+    dir: &std::path::Path,
+    spec: &str,
+    prefix: &str,
+) -> (Service, i64, Vec<Worker>) {
+    let service = Service::start(url);
+    let (status, created) = service.request("POST", "/v1/studies", Some(spec));
+    assert_eq!(status, 202, "{created}");
+    let id = created["id"].as_i64().unwrap();
+    let workers: Vec<Worker> = (0..3)
+        .map(|k| {
+            Worker::start(
+                url,
+                &format!("{prefix}{k}"),
+                &["--batch", "4"],
+                &dir.join(format!("{prefix}{k}.log")),
+            )
+        })
+        .collect();
+    wait_until("30 trials", Duration::from_secs(120), || {
+        trials_done(url, id) >= 30
+    });
+    (service, id, workers)
+}
+
 #[test]
 fn three_workers_one_killed_with_sigkill_every_trial_completed_once() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -265,24 +294,8 @@ fn three_workers_one_killed_with_sigkill_every_trial_completed_once() {
     let url = pg.database("feedopt_kill");
     let dir = temp_dir("kill");
     let spec = spec_json(150, 3);
-    let service = Service::start(&url);
-    let (status, created) = service.request("POST", "/v1/studies", Some(&spec));
-    assert_eq!(status, 202, "{created}");
-    let id = created["id"].as_i64().unwrap();
-    let workers: Vec<Worker> = (0..3)
-        .map(|k| {
-            Worker::start(
-                &url,
-                &format!("w{k}"),
-                &["--batch", "4"],
-                &dir.join(format!("w{k}.log")),
-            )
-        })
-        .collect();
+    let (service, id, workers) = shared_study(&url, &dir, &spec, "w");
     let mut workers: Vec<Option<Worker>> = workers.into_iter().map(Some).collect();
-    wait_until("30 trials", Duration::from_secs(120), || {
-        trials_done(&url, id) >= 30
-    });
     let mut victim = workers[1].take().unwrap();
     victim.0.kill().unwrap(); // SIGKILL, mid-batch
     victim.0.wait().unwrap();
@@ -368,23 +381,7 @@ fn database_restarted_mid_study_workers_recover() {
     let url = pg.database("feedopt_restart");
     let dir = temp_dir("restart");
     let spec = spec_json(150, 9);
-    let service = Service::start(&url);
-    let (status, created) = service.request("POST", "/v1/studies", Some(&spec));
-    assert_eq!(status, 202, "{created}");
-    let id = created["id"].as_i64().unwrap();
-    let workers: Vec<Worker> = (0..3)
-        .map(|k| {
-            Worker::start(
-                &url,
-                &format!("d{k}"),
-                &["--batch", "4"],
-                &dir.join(format!("d{k}.log")),
-            )
-        })
-        .collect();
-    wait_until("30 trials", Duration::from_secs(120), || {
-        trials_done(&url, id) >= 30
-    });
+    let (service, id, workers) = shared_study(&url, &dir, &spec, "d");
     pg.restart();
     let at_restart = per_worker(&url);
     let after = trials_done(&url, id);
