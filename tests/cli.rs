@@ -202,11 +202,21 @@ fn bad_flags_exit_2_with_one_line() {
     // Workers: a database is required, and must be one feedopt knows.
     one_line_error(&["work"]);
     let err = one_line_error(&["work", "--db", "mysql://db/feedopt"]);
-    assert!(err.contains("sqlite://") && err.contains("postgres://"), "{err}");
+    assert!(
+        err.contains("sqlite://") && err.contains("postgres://"),
+        "{err}"
+    );
     let err = one_line_error(&["work", "--db", "sqlite://x.db", "--stale-after-s", "0.5"]);
     assert!(err.contains("--stale-after-s"), "{err}");
     one_line_error(&["work", "--db", "sqlite://x.db", "--max-attempts", "0"]);
-    one_line_error(&["study", "run", "x.json", "--no-local-workers", "--threads", "2"]);
+    one_line_error(&[
+        "study",
+        "run",
+        "x.json",
+        "--no-local-workers",
+        "--threads",
+        "2",
+    ]);
 }
 
 #[test]

@@ -4,9 +4,9 @@
 //! (target/dashboard-study.png). Skips with a message only when no Chromium
 //! binary exists; `.ci/run` installs one.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
-use std::process::{Command, Stdio};
+mod common;
+
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 fn chromium() -> Option<&'static str> {
@@ -16,19 +16,8 @@ fn chromium() -> Option<&'static str> {
 }
 
 fn http(addr: &str, method: &str, path: &str, body: Option<&str>) -> String {
-    let mut s = TcpStream::connect(addr).unwrap();
-    let mut req = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n");
-    match body {
-        Some(b) => req.push_str(&format!(
-            "Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{b}",
-            b.len()
-        )),
-        None => req.push_str("\r\n"),
-    }
-    s.write_all(req.as_bytes()).unwrap();
-    let mut out = String::new();
-    let _ = s.read_to_string(&mut out);
-    out
+    let (_, head, body) = common::http::request(addr, method, path, body, &[]);
+    format!("{head}\r\n\r\n{body}")
 }
 
 #[test]
@@ -41,25 +30,7 @@ fn a_finished_study_page_draws_its_plots_in_chromium() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let url = format!("sqlite://{}", dir.join("d.db").display());
-    let mut server = Command::new(env!("CARGO_BIN_EXE_feedopt"))
-        .args(["serve", "--bind", "127.0.0.1:0", "--db", &url])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .env_remove("FEEDOPT_TOKEN")
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(server.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let addr = line
-        .split("http://")
-        .nth(1)
-        .unwrap()
-        .split('/')
-        .next()
-        .unwrap()
-        .to_string();
+    let (mut server, addr, _) = common::http::spawn_serve(&["--db", &url], None);
     let spec = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/api/examples/grade-study.json"

@@ -8,13 +8,12 @@
 
 mod common;
 
+use common::http;
 use common::pg::Pg;
 use feedopt::store::{ReapPolicy, ReapScope, Reaped, Store};
 use feedopt::study::{sample, StudySpec};
 use serde_json::Value;
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
@@ -168,58 +167,14 @@ struct Service {
 
 impl Service {
     fn start(url: &str) -> Service {
-        let mut child = feedopt()
-            .args([
-                "serve",
-                "--no-local-workers",
-                "--bind",
-                "127.0.0.1:0",
-                "--db",
-                url,
-            ])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .env_remove("FEEDOPT_TOKEN")
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
+        let (child, addr, line) = http::spawn_serve(&["--no-local-workers", "--db", url], None);
         assert!(line.contains("no local workers"), "{line}");
-        let addr = line
-            .split("http://")
-            .nth(1)
-            .and_then(|s| s.split('/').next())
-            .unwrap_or_else(|| panic!("{line}"))
-            .to_string();
         Service { child, addr }
     }
 
     fn request(&self, method: &str, path: &str, body: Option<&str>) -> (u16, Value) {
-        let mut s = TcpStream::connect(&self.addr).unwrap();
-        s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
-        let mut req = format!(
-            "{method} {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n",
-            self.addr
-        );
-        match body {
-            Some(b) => req.push_str(&format!(
-                "Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{b}",
-                b.len()
-            )),
-            None => req.push_str("\r\n"),
-        }
-        s.write_all(req.as_bytes()).unwrap();
-        let mut raw = String::new();
-        let _ = s.read_to_string(&mut raw);
-        let status: u16 = raw
-            .split(' ')
-            .nth(1)
-            .and_then(|c| c.parse().ok())
-            .unwrap_or(0);
-        let body = raw.split_once("\r\n\r\n").map_or("", |(_, b)| b);
-        (status, serde_json::from_str(body).unwrap_or(Value::Null))
+        let (status, _, body) = http::request(&self.addr, method, path, body, &[]);
+        (status, serde_json::from_str(&body).unwrap_or(Value::Null))
     }
 }
 

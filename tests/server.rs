@@ -1,11 +1,12 @@
 //! The service end to end: a real `feedopt serve` process on port 0 with a
 //! fresh SQLite file per test, talked to over HTTP/1.1.
 
+mod common;
+
+use common::http;
 use serde_json::Value;
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 
 struct Server {
@@ -17,33 +18,7 @@ struct Server {
 impl Server {
     fn start(dir: &std::path::Path, token: Option<&str>) -> Self {
         let url = format!("sqlite://{}", dir.join("service.db").display());
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_feedopt"));
-        cmd.args([
-            "serve",
-            "--bind",
-            "127.0.0.1:0",
-            "--db",
-            &url,
-            "--threads",
-            "2",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .env_remove("FEEDOPT_TOKEN");
-        if let Some(t) = token {
-            cmd.env("FEEDOPT_TOKEN", t);
-        }
-        let mut child = cmd.spawn().unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let addr = line
-            .split("http://")
-            .nth(1)
-            .and_then(|s| s.split('/').next())
-            .unwrap_or_else(|| panic!("{line}"))
-            .to_string();
+        let (child, addr, _) = http::spawn_serve(&["--db", &url, "--threads", "2"], token);
         Server {
             child,
             addr,
@@ -58,34 +33,7 @@ impl Server {
         body: Option<&str>,
         headers: &[(&str, &str)],
     ) -> (u16, String, String) {
-        let mut s = TcpStream::connect(&self.addr).unwrap();
-        s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
-        let mut req = format!(
-            "{method} {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n",
-            self.addr
-        );
-        for (k, v) in headers {
-            req.push_str(&format!("{k}: {v}\r\n"));
-        }
-        if let Some(b) = body {
-            req.push_str(&format!(
-                "Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{b}",
-                b.len()
-            ));
-        } else {
-            req.push_str("\r\n");
-        }
-        s.write_all(req.as_bytes()).unwrap();
-        let mut raw = Vec::new();
-        let _ = s.read_to_end(&mut raw);
-        let text = String::from_utf8_lossy(&raw).to_string();
-        let (head, body) = text.split_once("\r\n\r\n").unwrap_or((&text, ""));
-        let status = head
-            .split(' ')
-            .nth(1)
-            .and_then(|c| c.parse().ok())
-            .unwrap_or(0);
-        (status, head.to_string(), body.to_string())
+        http::request(&self.addr, method, path, body, headers)
     }
 
     fn json(&self, method: &str, path: &str, body: Option<&str>) -> (u16, Value) {

@@ -1,2 +1,3 @@
 //! Helpers shared by test binaries (and benches, by path).
+pub mod http;
 pub mod pg;
