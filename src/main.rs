@@ -533,19 +533,17 @@ async fn work(
     db: &str,
     opts: feedopt::store::worker::WorkOptions,
 ) -> Result<feedopt::store::worker::WorkReport, CliError> {
-    use feedopt::store::Store;
     let shown = feedopt::server::redact_url(db);
-    let mut wait = std::time::Duration::from_millis(200);
-    let store = loop {
-        match Store::open(db).await {
-            Ok(store) => break store,
-            Err(e) if e.is_transient() => {
-                tracing::warn!("database {shown}: {e}; retrying in {} ms", wait.as_millis());
-                tokio::time::sleep(wait).await;
-                wait = (wait * 2).min(std::time::Duration::from_secs(5));
-            }
-            Err(e) => return Err(CliError::Usage(format!("database {shown}: {e}"))),
-        }
+    let (stop_tx, stop) = tokio::sync::watch::channel(false);
+    tokio::spawn(async move {
+        feedopt::server::shutdown_signal().await;
+        let _ = stop_tx.send(true);
+    });
+    let Some(store) = feedopt::store::worker::open_when_up(db, stop.clone())
+        .await
+        .map_err(|e| CliError::Usage(format!("database {shown}: {e}")))?
+    else {
+        return Ok(feedopt::store::worker::WorkReport::default());
     };
     tracing::info!(
         "worker {} on {} threads, batches of {}, database {shown} ({})",
@@ -554,11 +552,6 @@ async fn work(
         opts.batch,
         store.backend()
     );
-    let (stop_tx, stop) = tokio::sync::watch::channel(false);
-    tokio::spawn(async move {
-        feedopt::server::shutdown_signal().await;
-        let _ = stop_tx.send(true);
-    });
     let report = feedopt::store::worker::work(&store, &opts, stop, |_| {})
         .await
         .map_err(|e| CliError::Usage(e.to_string()))?;

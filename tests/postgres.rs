@@ -436,8 +436,9 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
                 [(0, 2), (1, 2), (2, 1)],
                 "{url}"
             );
-            // A worker restarted under the same name gives up its
-            // predecessor's claims at once, whatever their heartbeat.
+            // A worker restarted under the same name (a live process with
+            // a fresh heartbeat to everyone else) gives back its
+            // predecessor's claims before its first claim.
             assert_eq!(store.claim(Some(id), 1, "phoenix").await.unwrap().len(), 1);
             store
                 .register_worker("phoenix", 1, Duration::from_secs(3600))
@@ -447,7 +448,16 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
                 stale_after: Duration::from_secs(3600),
                 max_attempts: 3,
             };
-            assert_eq!(store.reap(patient, all).await.unwrap().requeued, 1, "{url}");
+            assert_eq!(
+                store.reap(patient, all).await.unwrap(),
+                Reaped::default(),
+                "{url}"
+            );
+            let r = store
+                .reap(patient, ReapScope::Mine("phoenix"))
+                .await
+                .unwrap();
+            assert_eq!((r.requeued, r.failed), (1, 0), "{url}");
             // A worker releases what it still holds before it claims (here
             // a third claim: the limit); the study's last trial failing
             // finishes the study.
@@ -463,6 +473,28 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
                 ("COMPLETE", 3, 3),
                 "{url}"
             );
+            // A study whose last result was written by a worker that died
+            // before finishing it is finished by the next reaper pass.
+            let one: StudySpec = serde_json::from_str(&spec_json(1, 2)).unwrap();
+            let orphan = store.create_study(&one, &sample(&one)).await.unwrap();
+            assert_eq!(
+                store.claim(Some(orphan), 1, "mayfly").await.unwrap().len(),
+                1
+            );
+            let result = vec![(
+                orphan,
+                vec![(
+                    0,
+                    feedopt::study::Outcome::Failed {
+                        error: "x".into(),
+                        wall_ms: 1.0,
+                    },
+                )],
+            )];
+            assert_eq!(store.complete("mayfly", &result).await.unwrap(), 1, "{url}");
+            assert_eq!(store.state(orphan).await.unwrap(), "RUNNING", "{url}");
+            store.reap(patient, all).await.unwrap();
+            assert_eq!(store.state(orphan).await.unwrap(), "COMPLETE", "{url}");
             // Sorting by a metric in SQL behaves alike: trials without it last.
             let (total, page) = store
                 .trials_page(id, 0, 10, Some("te_rms_um"), false)

@@ -259,12 +259,7 @@ pub async fn build(
                 .reap(policy, crate::store::ReapScope::All { stale })
                 .await
             {
-                Ok(r) if r.requeued + r.failed > 0 => tracing::info!(
-                    "reaper: {} trials of lost workers re-queued, {} failed at the retry limit",
-                    r.requeued,
-                    r.failed
-                ),
-                Ok(_) => {}
+                Ok(r) => crate::store::worker::log_reaped(r),
                 Err(e) => {
                     trouble = Some(std::time::Instant::now());
                     tracing::warn!("reaper: {e}");

@@ -492,10 +492,9 @@ impl Store {
         Ok(())
     }
 
-    /// Register (or re-register) a worker and its heartbeat. Trials still
-    /// RUNNING under this name belong to a previous process of the same
-    /// name, which is gone: they are marked stale for the next reap (which
-    /// re-queues them, or fails them at the retry limit).
+    /// Register (or re-register) a worker, its heartbeat and its deadline.
+    /// Trials a previous process of the same name left RUNNING are given
+    /// back by the worker's release before its first claim.
     pub async fn register_worker(
         &self,
         name: &str,
@@ -504,11 +503,6 @@ impl Store {
     ) -> Result<(), StoreError> {
         let stamp = now();
         with_pool!(self, pool => {
-            let mut tx = pool.begin().await?;
-            sqlx::query("UPDATE trials SET heartbeat_at = '0' WHERE state = 'RUNNING' AND worker = $1")
-                .bind(name)
-                .execute(&mut *tx)
-                .await?;
             sqlx::query(
                 "INSERT INTO workers (name, host, pid, threads, started_at, heartbeat_at, stale_after_s) VALUES ($1, $2, $3, $4, $5, $5, $6)
                  ON CONFLICT (name) DO UPDATE SET host = excluded.host, pid = excluded.pid, threads = excluded.threads,
@@ -520,9 +514,8 @@ impl Store {
             .bind(threads as i64)
             .bind(&stamp)
             .bind(stale_after.as_secs_f64())
-            .execute(&mut *tx)
+            .execute(pool)
             .await?;
-            tx.commit().await?;
         });
         Ok(())
     }
@@ -782,7 +775,7 @@ impl Store {
             "SELECT t.id, t.study_id, t.worker, t.attempts, t.heartbeat_at, w.host, w.pid, w.stale_after_s
              FROM trials t LEFT JOIN workers w ON w.name = t.worker WHERE t.state = 'RUNNING' {filter} ORDER BY t.id"
         );
-        with_pool!(self, pool => {
+        let reaped = with_pool!(self, pool => 'reap: {
             let mut q = sqlx::query(&sql);
             if let Some(name) = mine {
                 q = q.bind(name);
@@ -812,7 +805,7 @@ impl Store {
             }
             let mut reaped = Reaped::default();
             if dead.is_empty() {
-                return Ok(reaped);
+                break 'reap Ok::<_, StoreError>(reaped);
             }
             let mut tx = pool.begin().await?;
             let mut failed_in: std::collections::BTreeMap<i64, i64> = Default::default();
@@ -860,19 +853,31 @@ impl Store {
                     .bind(study)
                     .execute(&mut *tx)
                     .await?;
-                // Its last trial may have been this one: nobody else would
-                // notice that it is finished.
-                sqlx::query(
-                    "UPDATE studies SET state = 'COMPLETE', finished_at = $1 WHERE id = $2 AND state IN ('WAITING', 'RUNNING')
-                     AND NOT EXISTS (SELECT 1 FROM trials WHERE study_id = $2 AND state IN ('WAITING', 'RUNNING'))",
-                )
-                .bind(&stamp)
-                .bind(study)
-                .execute(&mut *tx)
-                .await?;
             }
             tx.commit().await?;
-            Ok(reaped)
+            Ok::<_, StoreError>(reaped)
+        })?;
+        // A study can be left with nothing open and nobody to notice: its
+        // last trial failed here, or the worker that wrote it died before
+        // finishing it. After the commit, so concurrent commits are seen.
+        if reaped.failed > 0 || matches!(scope, ReapScope::All { .. }) {
+            self.finish_studies().await?;
+        }
+        Ok(reaped)
+    }
+
+    /// Mark COMPLETE every queued or running study with no trial left
+    /// waiting or running; returns how many.
+    pub async fn finish_studies(&self) -> Result<u64, StoreError> {
+        with_pool!(self, pool => {
+            Ok(sqlx::query(
+                "UPDATE studies SET state = 'COMPLETE', finished_at = $1 WHERE state IN ('WAITING', 'RUNNING')
+                 AND NOT EXISTS (SELECT 1 FROM trials t WHERE t.study_id = studies.id AND t.state IN ('WAITING', 'RUNNING'))",
+            )
+            .bind(now())
+            .execute(pool)
+            .await?
+            .rows_affected())
         })
     }
 

@@ -124,10 +124,6 @@ pub async fn wait_for_study(
         if !matches!(row.state.as_str(), "WAITING" | "RUNNING") {
             break;
         }
-        if row.trials_done >= row.trials_total {
-            // Normally the worker that wrote the last trial finishes it.
-            let _ = store.finish_if_done(id).await;
-        }
         tokio::time::sleep(std::time::Duration::from_millis(250)).await;
     }
     let mut summary = summarise(store, id).await?;

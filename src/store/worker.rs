@@ -151,6 +151,30 @@ where
     }
 }
 
+/// Say what a reaper pass did, when it did anything.
+pub fn log_reaped(r: super::Reaped) {
+    if r.requeued + r.failed > 0 {
+        tracing::info!(
+            "reaper: {} trials of lost workers re-queued, {} failed at the retry limit",
+            r.requeued,
+            r.failed
+        );
+    }
+}
+
+/// Open a store, waiting (with the same back-off as every other call)
+/// while the database cannot be reached; `Ok(None)` if stopped first.
+pub async fn open_when_up(
+    url: &str,
+    mut stop: watch::Receiver<bool>,
+) -> Result<Option<Store>, StoreError> {
+    let mut report = WorkReport::default();
+    retry("open the database", &mut stop, &mut report, || {
+        Store::open(url)
+    })
+    .await
+}
+
 /// Sleep; true when `stop` was raised meanwhile.
 async fn sleep_or_stop(stop: &mut watch::Receiver<bool>, d: Duration) -> bool {
     if *stop.borrow() {
@@ -235,13 +259,7 @@ async fn work_loop(
             else {
                 return Ok(());
             };
-            if r.requeued + r.failed > 0 {
-                tracing::info!(
-                    "reaper: {} trials of lost workers re-queued, {} failed at the retry limit",
-                    r.requeued,
-                    r.failed
-                );
-            }
+            log_reaped(r);
             report.requeued += r.requeued;
             report.reaped_failed += r.failed;
         }
