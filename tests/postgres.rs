@@ -444,6 +444,18 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
                 .register_worker("phoenix", 1, Duration::from_secs(3600))
                 .await
                 .unwrap();
+            let live: Vec<String> = store
+                .workers(Duration::from_secs(60))
+                .await
+                .unwrap()
+                .into_iter()
+                .map(|w| w.name)
+                .collect();
+            assert_eq!(
+                live,
+                ["phoenix"],
+                "{url}: only registered, live workers are listed"
+            );
             let patient = ReapPolicy {
                 stale_after: Duration::from_secs(3600),
                 max_attempts: 3,

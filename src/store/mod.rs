@@ -542,16 +542,20 @@ impl Store {
 
     /// Workers with a heartbeat in the last `within`, newest first.
     pub async fn workers(&self, within: Duration) -> Result<Vec<WorkerRow>, StoreError> {
+        // Every process that ever ran trials has a row; only live ones are
+        // read. (SQLite reads DOUBLE PRECISION as REAL.)
         let cutoff = secs(&now()) - within.as_secs_f64();
-        let rows: Vec<WorkerRow> = with_pool!(self, pool => {
+        with_pool!(self, pool => {
             let rows = sqlx::query(
-                "SELECT name, host, pid, threads, started_at, heartbeat_at, trials_done FROM workers ORDER BY name",
+                "SELECT name, host, pid, threads, started_at, heartbeat_at, trials_done FROM workers
+                 WHERE CAST(heartbeat_at AS DOUBLE PRECISION) >= $1 ORDER BY name",
             )
+            .bind(cutoff)
             .fetch_all(pool)
             .await?;
             rows.iter()
                 .map(|r| {
-                    Ok::<_, StoreError>(WorkerRow {
+                    Ok(WorkerRow {
                         name: r.try_get(0)?,
                         host: r.try_get(1)?,
                         pid: r.try_get(2)?,
@@ -561,12 +565,8 @@ impl Store {
                         trials_done: r.try_get(6)?,
                     })
                 })
-                .collect::<Result<_, _>>()?
-        });
-        Ok(rows
-            .into_iter()
-            .filter(|w| secs(&w.heartbeat_at) >= cutoff)
-            .collect())
+                .collect()
+        })
     }
 
     /// Claim up to `limit` WAITING trials, lowest study and number first,
