@@ -50,7 +50,8 @@
 //! with no value at all leaves the distribution unchanged.
 //!
 //! Categorical dimensions are not modelled: they are drawn uniformly at
-//! random (CMA-ES is not offered for categorical spaces).
+//! random (CMA-ES is not offered for categorical spaces). Neither are
+//! dimensions with a single value, which always take it.
 //!
 //! Restarts. A run stops when sigma times the largest sqrt eigenvalue of C
 //! is below `TOL_X`, the condition number of C exceeds `MAX_CONDITION`,
@@ -64,7 +65,6 @@
 use super::adaptive::{Dim, Observed, Sampler, Space};
 use super::Rng;
 use nalgebra::{DMatrix, SymmetricEigen};
-use std::cmp::Ordering;
 
 /// CMA-ES with IPOP restarts; see the module documentation.
 #[derive(Debug, Clone, PartialEq)]
@@ -107,7 +107,7 @@ const TOL_FUN: f64 = 1e-12;
 const MAX_LAMBDA: usize = 1 << 16;
 
 /// A trial's rank: (0, objective) when feasible, (1, violation) when
-/// infeasible, (2, 0) when failed; lower is better.
+/// infeasible, (2, 0) when failed; lower is better (all finite).
 type Rank = (u8, f64);
 
 fn rank(o: &Observed) -> Rank {
@@ -121,10 +121,6 @@ fn rank(o: &Observed) -> Rank {
         }
         _ => (2, 0.0),
     }
-}
-
-fn cmp_rank(a: &Rank, b: &Rank) -> Ordering {
-    a.0.cmp(&b.0).then(a.1.total_cmp(&b.1))
 }
 
 /// A key whose integer order is the order of (rank, index): the class,
@@ -144,7 +140,6 @@ struct Params {
     lambda: usize,
     mu: usize,
     w: Vec<f64>,
-    mu_eff: f64,
     c_sigma: f64,
     d_sigma: f64,
     c_c: f64,
@@ -174,7 +169,6 @@ impl Params {
             lambda,
             mu,
             w,
-            mu_eff,
             c_sigma,
             d_sigma,
             c_c,
@@ -185,8 +179,18 @@ impl Params {
     }
 }
 
-/// The modelled (non-categorical) coordinates: the space's index, the
-/// dimension, and the floor on the standard deviation (0 for floats).
+/// Whether CMA-ES models a dimension: not a categorical one, nor one with
+/// a single value (its variance would only decay).
+fn modelled(d: &Dim) -> bool {
+    match d {
+        Dim::Float { lo, hi, .. } => hi > lo,
+        Dim::Int { lo, hi } => hi > lo,
+        Dim::Choice(_) => false,
+    }
+}
+
+/// The modelled coordinates: the space's index, the dimension, and the
+/// floor on the standard deviation (0 for floats).
 struct Model<'a> {
     dims: Vec<(usize, &'a Dim, f64)>,
 }
@@ -197,7 +201,7 @@ impl<'a> Model<'a> {
             .dims
             .iter()
             .enumerate()
-            .filter(|(_, d)| !d.is_categorical())
+            .filter(|(_, d)| modelled(d))
             .map(|(i, d)| {
                 let floor = match d.levels() {
                     Some(cells) => INT_MARGIN / cells.max(1) as f64,
@@ -230,6 +234,7 @@ struct Work {
     order: Vec<usize>,
     y_w: Vec<f64>,
     z: Vec<f64>,
+    inv_scale: Vec<f64>,
 }
 
 /// The distribution and the bookkeeping of the current run.
@@ -299,12 +304,9 @@ impl State {
         ws.keys.clear();
         ws.keys
             .extend(ws.ranks.iter().enumerate().map(|(k, r)| sort_key(r, k)));
-        // Only the mu best need sorting, and the ceil(0.7 lambda)-th.
+        ws.keys.sort_unstable();
         let mu = self.p.mu;
         let flat_at = ((0.7 * lambda as f64).ceil() as usize).clamp(mu, lambda) - 1;
-        ws.keys.select_nth_unstable(flat_at);
-        ws.keys[..flat_at].select_nth_unstable(mu - 1);
-        ws.keys[..mu].sort_unstable();
         ws.order.clear();
         ws.order
             .extend(ws.keys[..mu].iter().map(|key| *key as u32 as usize));
@@ -312,7 +314,7 @@ impl State {
         let flat = ranks[ws.keys[flat_at] as u32 as usize];
 
         let gen_best = ranks[ws.order[0]];
-        if cmp_rank(&gen_best, &self.best) == Ordering::Less {
+        if gen_best < self.best {
             self.best = gen_best;
             self.best_generation = self.generation;
         }
@@ -325,12 +327,15 @@ impl State {
         ws.z.resize(d, 0.0);
         ws.y_w.resize(d, 0.0);
         let clip = (d as f64).sqrt() + 2.0 * d as f64 / (d as f64 + 2.0);
+        ws.inv_scale.clear();
+        ws.inv_scale
+            .extend(self.a.iter().map(|a| 1.0 / (self.sigma * a)));
         for (y, k) in ws.ys.chunks_exact_mut(d.max(1)).zip(&ws.order) {
             if !model.unit(&members[*k].x, y) {
                 y.copy_from_slice(&self.m);
             }
-            for i in 0..d {
-                y[i] = (y[i] - self.m[i]) / (self.sigma * self.a[i]);
+            for ((yi, mi), scale) in y.iter_mut().zip(&self.m).zip(&ws.inv_scale) {
+                *yi = (*yi - mi) * scale;
             }
             let norm = mahalanobis(&self.inv_sqrt_c, y, &mut ws.z);
             if norm > clip {
@@ -343,10 +348,19 @@ impl State {
         }
         self.generation += 1;
         self.replayed += 1;
-        self.stop |= self.should_stop(ranks, cmp_rank(&gen_best, &flat).is_eq());
+        self.stop |= self.should_stop(ranks, gen_best == flat);
     }
 
-    /// The tutorial's updates from the selected members' y, best first.
+    /// The tutorial's updates from the selected members' y, best first,
+    /// with weights w_i (renormalised when failures left fewer than mu):
+    ///   y_w     = sum w_i y_i,   m <- m + sigma y_w   (c_m = 1)
+    ///   p_sigma <- (1 - c_sigma) p_sigma
+    ///              + sqrt(c_sigma (2 - c_sigma) mu_eff) C^(-1/2) y_w
+    ///   p_c     <- (1 - c_c) p_c + h_sigma sqrt(c_c (2 - c_c) mu_eff) y_w
+    ///   C       <- (1 + c_1 delta(h_sigma) - c_1 - c_mu) C
+    ///              + c_1 p_c p_c^T + c_mu sum w_i y_i y_i^T
+    ///   sigma   <- sigma exp((c_sigma / d_sigma) (|p_sigma| / E|N(0, I)| - 1))
+    /// (the mean step goes through the integer margin factors a_i).
     fn update(&mut self, ys: &[f64], y_w: &mut [f64], z: &mut [f64]) {
         let d = self.m.len();
         let n = d as f64;
@@ -357,20 +371,18 @@ impl State {
         let mu_eff = 1.0 / (0..selected).map(|j| w(j) * w(j)).sum::<f64>();
         y_w.fill(0.0);
         for (j, y) in ys.chunks_exact(d).enumerate() {
-            for i in 0..d {
-                y_w[i] += w(j) * y[i];
-            }
+            y_w.iter_mut().zip(y).for_each(|(v, yi)| *v += w(j) * yi);
         }
         // Mean (c_m = 1), through the margin factors the samples used.
-        for i in 0..d {
-            self.m[i] += self.sigma * self.a[i] * y_w[i];
+        for ((mi, ai), yi) in self.m.iter_mut().zip(&self.a).zip(y_w.iter()) {
+            *mi += self.sigma * ai * yi;
         }
         // Step-size path and the stall indicator h_sigma.
         mahalanobis(&self.inv_sqrt_c, y_w, z);
         let cs = p.c_sigma;
         let ks = (cs * (2.0 - cs) * mu_eff).sqrt();
-        for i in 0..d {
-            self.p_sigma[i] = (1.0 - cs) * self.p_sigma[i] + ks * z[i];
+        for (ps, zi) in self.p_sigma.iter_mut().zip(z.iter()) {
+            *ps = (1.0 - cs) * *ps + ks * zi;
         }
         let ps_norm = self.p_sigma.iter().map(|v| v * v).sum::<f64>().sqrt();
         let exponent = (2 * (self.generation + 1)).min(i32::MAX as usize) as i32;
@@ -383,8 +395,8 @@ impl State {
         } else {
             0.0
         };
-        for i in 0..d {
-            self.p_c[i] = (1.0 - cc) * self.p_c[i] + kc * y_w[i];
+        for (pc, yi) in self.p_c.iter_mut().zip(y_w.iter()) {
+            *pc = (1.0 - cc) * *pc + kc * yi;
         }
         let delta = if h_sigma { 0.0 } else { cc * (2.0 - cc) };
         let keep = 1.0 - p.c_1 - p.c_mu + p.c_1 * delta;
@@ -432,7 +444,7 @@ impl State {
         };
         let lo = eig.eigenvalues.min();
         let hi = eig.eigenvalues.max();
-        if !(lo > 0.0) || hi / lo > MAX_CONDITION {
+        if lo.is_nan() || lo <= 0.0 || hi / lo > MAX_CONDITION {
             self.stop = true;
             return;
         }
@@ -458,8 +470,7 @@ impl State {
         let tol_x = self.sigma * max_d < TOL_X;
         let finite = self.sigma.is_finite() && self.m.iter().all(|v| v.is_finite());
         let window = 10 + (30.0 * d / lambda as f64).ceil() as usize;
-        let stagnant =
-            self.generation > window && self.generation - 1 - self.best_generation >= window;
+        let stagnant = self.generation - 1 - self.best_generation >= window;
         let tol_fun = self.generation >= window && {
             let recent = &self.bests[self.bests.len() - window..];
             let values = recent.iter().chain(ranks.iter());
@@ -479,7 +490,7 @@ impl State {
         let lambda = self.p.lambda;
         let grown = lambda
             .saturating_mul(cmaes.ipop_factor.max(1))
-            .min(MAX_LAMBDA.max(lambda));
+            .min(MAX_LAMBDA);
         let mut rng = Rng::new(cmaes.seed ^ restart_salt(self.restarts + 1));
         let m = self.m.iter().map(|_| rng.uniform()).collect();
         let (restarts, replayed) = (self.restarts + 1, self.replayed);
@@ -499,8 +510,8 @@ impl State {
             for (col, zk) in self.b.as_slice().chunks_exact(d).zip(z.iter()) {
                 u.iter_mut().zip(col).for_each(|(ui, bi)| *ui += bi * zk);
             }
-            for i in 0..d {
-                u[i] = self.m[i] + self.sigma * self.a[i] * u[i];
+            for ((ui, mi), ai) in u.iter_mut().zip(&self.m).zip(&self.a) {
+                *ui = mi + self.sigma * ai * *ui;
             }
             if u.iter().all(|v| (0.0..=1.0).contains(v)) {
                 return;
@@ -521,7 +532,8 @@ fn mahalanobis(inv_sqrt_c: &DMatrix<f64>, y: &[f64], z: &mut [f64]) -> f64 {
     sq.sqrt()
 }
 
-/// The seed offset of restart r (> 0) and of the startup design.
+/// What the seed is xor-ed with for restart r (> 0) and for the startup
+/// design, so that each draws its own stream.
 fn restart_salt(r: usize) -> u64 {
     (r as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ 0x1656_67B1_9E37_79F9
 }
@@ -539,7 +551,7 @@ impl Cmaes {
     fn lambda0(&self, d: usize) -> usize {
         self.popsize
             .unwrap_or_else(|| 4 + (3.0 * (d as f64).ln()).floor() as usize)
-            .max(2)
+            .clamp(2, MAX_LAMBDA)
     }
 
     /// The CMA state after every complete generation of the history.
@@ -549,8 +561,10 @@ impl Cmaes {
         let mut m = vec![0.5; d];
         let best = history[..start]
             .iter()
-            .filter(|o| rank(o).0 < 2)
-            .min_by(|a, b| cmp_rank(&rank(a), &rank(b)));
+            .enumerate()
+            .filter(|(_, o)| rank(o).0 < 2)
+            .min_by_key(|(k, o)| sort_key(&rank(o), *k))
+            .map(|(_, o)| o);
         if let Some(o) = best {
             let mut u = vec![0.5; d];
             if model.unit(&o.x, &mut u) {
@@ -571,7 +585,8 @@ impl Cmaes {
         state
     }
 
-    /// Startup trial t of the Latin hypercube over all dimensions.
+    /// The startup trials: a Latin hypercube over all dimensions, drawn
+    /// from the seed alone (trial t is point t whatever the batches).
     fn design(&self, space: &Space) -> Vec<Vec<f64>> {
         let n = self.startup;
         let mut rng = Rng::new(self.seed ^ STARTUP_SALT);
@@ -618,9 +633,12 @@ impl Sampler for Cmaes {
                 let mut x: Vec<f64> = space
                     .dims
                     .iter()
-                    .map(|dim| match dim {
-                        Dim::Choice(_) => dim.from_unit(rng.uniform()),
-                        _ => 0.0,
+                    .map(|dim| {
+                        if modelled(dim) {
+                            0.0
+                        } else {
+                            dim.legal(dim.from_unit(rng.uniform()))
+                        }
                     })
                     .collect();
                 for ((i, dim, _), ui) in model.dims.iter().zip(&u) {
@@ -637,248 +655,310 @@ mod tests {
     use super::super::problems::Problem;
     use super::*;
 
-    /// Drives a study in batches: each batch from its own seeded generator.
+    /// Runs a study in batches of `batch` (each from its own generator),
+    /// checking every suggestion, up to `budget` trials or until `done`.
     fn drive(
         s: &Cmaes,
         space: &Space,
-        f: impl Fn(&[f64]) -> Observed,
+        f: impl Fn(usize, &[f64]) -> Observed,
         budget: usize,
         batch: usize,
+        done: impl Fn(&[Observed]) -> bool,
     ) -> Vec<Observed> {
         let mut history = Vec::new();
-        let mut b = 0u64;
-        while history.len() < budget {
+        for b in 0u64.. {
+            if history.len() >= budget || done(&history) {
+                break;
+            }
             let mut rng = Rng::new(s.seed.wrapping_mul(0x9E37_79B9) ^ b);
             let k = batch.min(budget - history.len());
-            for x in s.suggest(space, &history, k, &mut rng) {
-                history.push(f(&x));
+            let xs = s.suggest(space, &history, k, &mut rng);
+            assert_eq!(xs.len(), k);
+            for x in xs {
+                assert!(space.contains(&x), "illegal {x:?}");
+                history.push(f(history.len(), &x));
             }
-            b += 1;
         }
         history
     }
 
-    fn best_feasible(h: &[Observed]) -> f64 {
+    fn seeded(seed: u64) -> Cmaes {
+        Cmaes {
+            seed,
+            ..Cmaes::default()
+        }
+    }
+
+    fn observed(x: &[f64], value: f64) -> Observed {
+        Observed {
+            x: x.to_vec(),
+            values: Some(vec![value]),
+            violation: 0.0,
+        }
+    }
+
+    fn value(o: &Observed) -> f64 {
+        o.values.as_ref().map_or(f64::NAN, |v| v[0])
+    }
+
+    fn best(h: &[Observed]) -> &Observed {
         h.iter()
             .filter(|o| o.feasible())
-            .map(|o| o.values.as_ref().unwrap()[0])
-            .fold(f64::INFINITY, f64::min)
+            .min_by(|a, b| value(a).total_cmp(&value(b)))
+            .unwrap()
+    }
+
+    fn float(lo: f64, hi: f64, log: bool) -> Dim {
+        Dim::Float { lo, hi, log }
+    }
+
+    fn unit_cube(d: usize) -> Space {
+        Space {
+            dims: vec![float(0.0, 1.0, false); d],
+        }
+    }
+
+    /// Float, log float and integers (one of a single value), and a choice.
+    fn mixed() -> Space {
+        Space {
+            dims: vec![
+                float(1.0, 3.0, false),
+                float(1e-3, 10.0, true),
+                Dim::Int { lo: 4, hi: 9 },
+                Dim::Int { lo: -2, hi: 2 },
+                Dim::Int { lo: 3, hi: 3 },
+                Dim::Choice(vec![24.0, 30.0, 36.0]),
+            ],
+        }
+    }
+
+    /// Towards the lower (even `corner`) or the upper corner, with failed,
+    /// NaN and infeasible trials mixed in by trial number.
+    fn awkward(space: &Space, corner: u64) -> impl Fn(usize, &[f64]) -> Observed + '_ {
+        move |t, x| {
+            let sum: f64 = space.dims.iter().zip(x).map(|(d, v)| d.to_unit(*v)).sum();
+            let mut o = observed(x, if corner.is_multiple_of(2) { sum } else { -sum });
+            match t % 11 {
+                3 => o.values = None,
+                5 => o.values = Some(vec![f64::NAN]),
+                7 | 8 => o.violation = 0.1 + 0.1 * sum,
+                _ => {}
+            }
+            o
+        }
+    }
+
+    #[test]
+    fn every_suggestion_is_legal() {
+        let space = mixed();
+        for seed in 0..16u64 {
+            let s = Cmaes {
+                startup: [0, 6][seed as usize % 2],
+                popsize: [None, Some(3), None, Some(12)][seed as usize % 4],
+                ..seeded(seed)
+            };
+            let batch = [1, 5, 8, 13][(seed / 2) as usize % 4];
+            let history = drive(&s, &space, awkward(&space, seed), 400, batch, |_| false);
+            for cut in [0, 1, 9, 40, 150, 400] {
+                let xs = s.suggest(&space, &history[..cut], 17, &mut Rng::new(seed + 100));
+                assert_eq!(xs.len(), 17);
+                assert!(xs.iter().all(|x| space.contains(x)), "seed {seed}, {cut}");
+            }
+        }
+        // Nothing asked, only failures, nothing modelled, nothing at all.
+        let (s, mut rng) = (Cmaes::default(), Rng::new(1));
+        let legal = |sp: &Space, xs: Vec<Vec<f64>>| xs.iter().all(|x| sp.contains(x));
+        assert!(s.suggest(&space, &[], 0, &mut rng).is_empty());
+        let failed: Vec<Observed> = (0..50)
+            .map(|k| Observed {
+                values: None,
+                ..observed(&space.random(&mut Rng::new(k)), 0.0)
+            })
+            .collect();
+        assert!(legal(&space, s.suggest(&space, &failed, 20, &mut rng)));
+        let choices = Space {
+            dims: vec![Dim::Choice(vec![1.0, 2.0])],
+        };
+        assert!(legal(&choices, s.suggest(&choices, &failed, 5, &mut rng)));
+        let empty = Space { dims: vec![] };
+        assert_eq!(
+            s.suggest(&empty, &[], 3, &mut rng),
+            vec![Vec::<f64>::new(); 3]
+        );
+    }
+
+    #[test]
+    fn identical_inputs_give_identical_outputs() {
+        let space = mixed();
+        let bits = |h: &[Observed]| -> Vec<u64> {
+            h.iter()
+                .flat_map(|o| o.x.iter().map(|v| v.to_bits()))
+                .collect()
+        };
+        let s = Cmaes {
+            startup: 4,
+            ..seeded(5)
+        };
+        let run = |s: &Cmaes| drive(s, &space, awkward(&space, 9), 300, 8, |_| false);
+        let a = run(&s);
+        assert_eq!(bits(&a), bits(&run(&s)));
+        assert_ne!(bits(&a), bits(&run(&seeded(6))));
+        // The replay takes nothing from the batch generator: one point is
+        // the first of five drawn with the same generator.
+        for cut in [0, 4, 57, 300] {
+            let one = s.suggest(&space, &a[..cut], 1, &mut Rng::new(3));
+            let five = s.suggest(&space, &a[..cut], 5, &mut Rng::new(3));
+            assert_eq!(one[0], five[0]);
+            assert_eq!(five, s.suggest(&space, &a[..cut], 5, &mut Rng::new(3)));
+        }
+    }
+
+    #[test]
+    fn startup_is_a_latin_hypercube_and_its_best_is_the_first_mean() {
+        let space = unit_cube(2);
+        let s = Cmaes {
+            startup: 10,
+            ..seeded(2)
+        };
+        let f = |_: usize, x: &[f64]| observed(x, (x[0] - 0.7).powi(2) + (x[1] - 0.2).powi(2));
+        let h = drive(&s, &space, f, 10, 3, |_| false);
+        for i in 0..2 {
+            let mut strata: Vec<usize> = h.iter().map(|o| (o.x[i] * 10.0) as usize).collect();
+            strata.sort();
+            assert_eq!(strata, (0..10).collect::<Vec<_>>());
+        }
+        assert_eq!(s.replay(&Model::of(&space), &h).m, best(&h).x);
+    }
+
+    #[test]
+    fn an_ellipsoid_converges() {
+        // Condition 1e3 on [0, 1]^4 from the centre: sigma shrinks, the
+        // mean reaches the optimum and C takes the inverse Hessian's shape
+        // (axis ratio sqrt(1000) ~ 32 between the first and last axes).
+        let space = unit_cube(4);
+        let c = [0.3, 0.6, 0.45, 0.7];
+        let f = |_: usize, x: &[f64]| {
+            observed(
+                x,
+                (0..4)
+                    .map(|i| 10f64.powi(i as i32) * (x[i] - c[i]).powi(2))
+                    .sum(),
+            )
+        };
+        for seed in 0..4 {
+            let s = seeded(seed);
+            let h = drive(&s, &space, f, 1000, 8, |_| false);
+            let st = s.replay(&Model::of(&space), &h);
+            let err =
+                st.m.iter()
+                    .zip(&c)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+            let ratio = (st.c[(0, 0)] / st.c[(3, 3)]).sqrt();
+            println!(
+                "ellipsoid seed {seed}: sigma {:.1e}, |m - x*| {err:.1e}, axis ratio {ratio:.1}",
+                st.sigma
+            );
+            assert_eq!(st.restarts, 0);
+            assert!(st.sigma < 1e-3 * s.sigma0, "{}", st.sigma);
+            assert!(err < 1e-4, "{err}");
+            assert!((10.0..100.0).contains(&ratio), "{ratio}");
+        }
+    }
+
+    #[test]
+    fn integers_reach_their_optimum_and_keep_their_margin() {
+        let int = Dim::Int { lo: 0, hi: 20 };
+        let space = Space {
+            dims: vec![int.clone(), int, float(0.0, 1.0, false)],
+        };
+        let f = |_: usize, x: &[f64]| {
+            observed(
+                x,
+                (x[0] - 13.0).powi(2) + (x[1] - 4.0).powi(2) + (x[2] - 0.2).powi(2),
+            )
+        };
+        for seed in 0..5 {
+            let s = seeded(seed);
+            let h = drive(&s, &space, f, 400, 8, |_| false);
+            assert_eq!(&best(&h).x[..2], &[13.0, 4.0], "seed {seed}");
+            let st = s.replay(&Model::of(&space), &h);
+            for i in 0..2 {
+                let sd = st.sigma * st.a[i] * st.c[(i, i)].sqrt();
+                assert!(sd >= INT_MARGIN / 21.0 * (1.0 - 1e-9), "{sd}");
+            }
+        }
+    }
+
+    #[test]
+    fn finds_the_hartmann6_optimum_with_restarts() {
+        // Trials until within 1e-3 of -3.32237, in batches of 8, 10 seeds.
+        const BUDGET: usize = 4000;
+        let p = Problem::Hartmann6;
+        let target = p.optimum() + 1e-3;
+        let reached = |h: &[Observed]| h.iter().rev().take(8).any(|o| value(o) <= target);
+        let mut needed: Vec<usize> = (0..10)
+            .map(|seed| {
+                let s = seeded(seed);
+                let h = drive(&s, &p.space(), |_, x| p.evaluate(x), BUDGET, 8, reached);
+                let first = h.iter().position(|o| value(o) <= target).map(|k| k + 1);
+                let restarts = s.replay(&Model::of(&p.space()), &h).restarts;
+                println!("hartmann6 seed {seed}: {first:?} trials, {restarts} restarts");
+                first.unwrap_or(usize::MAX)
+            })
+            .collect();
+        needed.sort();
+        let hits = needed.iter().filter(|n| **n != usize::MAX).count();
+        let median = (needed[4] as f64 + needed[5] as f64) / 2.0;
+        println!("hartmann6: {hits}/10 within 1e-3 by {BUDGET} trials, median {median}");
+        assert!(hits >= 9 && median <= 3000.0, "{needed:?}");
+    }
+
+    #[test]
+    fn gramacy_approaches_its_constrained_optimum() {
+        let p = Problem::Gramacy;
+        let mut bests: Vec<f64> = (0..5)
+            .map(|seed| {
+                value(best(&drive(
+                    &seeded(seed),
+                    &p.space(),
+                    |_, x| p.evaluate(x),
+                    800,
+                    8,
+                    |_| false,
+                )))
+            })
+            .collect();
+        bests.sort_by(f64::total_cmp);
+        println!("gramacy: best feasible after 800 trials {bests:?}");
+        assert!(
+            bests[2] < p.optimum() + 1e-3 && bests[0] > 0.5997,
+            "{bests:?}"
+        );
     }
 
     #[test]
     #[ignore]
     fn suggestion_cost_at_10000_trials() {
-        let p = Problem::Hartmann6;
-        let s = Cmaes {
-            seed: 3,
-            ..Cmaes::default()
-        };
-        let h = drive(&s, &p.space(), |x| p.evaluate(x), 10_000, 100);
-        let st = s.replay(&Model::of(&p.space()), &h);
-        let calls = 300;
-        let mut sink = 0.0;
-        let mut means = Vec::new();
+        let (p, s) = (Problem::Hartmann6, seeded(3));
+        let space = p.space();
+        let h = drive(&s, &space, |_, x| p.evaluate(x), 10_000, 8, |_| false);
+        let st = s.replay(&Model::of(&space), &h);
+        let (calls, mut sink, mut means) = (300, 0.0, Vec::new());
         for round in 0..3 {
             let t = std::time::Instant::now();
             for k in 0..calls {
-                let mut rng = Rng::new(round * calls + k);
-                sink += s.suggest(&p.space(), &h, 1, &mut rng)[0][0];
+                sink += s.suggest(&space, &h, 1, &mut Rng::new(round * calls + k))[0][0];
             }
             means.push(t.elapsed().as_secs_f64() / calls as f64 * 1e3);
         }
         println!(
-            "one suggestion at {} trials ({} generations, {} restarts, lambda {}): mean {:.3?} ms per call in 3 rounds of {calls} ({sink})",
-            h.len(), st.replayed, st.restarts, st.p.lambda, means
+            "one suggestion at {} trials ({} generations, {} restarts, lambda {}): \
+             {means:.3?} ms per call in 3 rounds of {calls} (checksum {sink:.3})",
+            h.len(),
+            st.replayed,
+            st.restarts,
+            st.p.lambda,
         );
-    }
-
-    #[test]
-    #[ignore]
-    fn eig_cost() {
-        let mut rng = Rng::new(1);
-        let a = DMatrix::from_fn(6, 6, |_, _| rng.normal());
-        let c = &a * a.transpose() + DMatrix::identity(6, 6);
-        let t = std::time::Instant::now();
-        let mut sink = 0.0;
-        for _ in 0..100_000 {
-            let e = SymmetricEigen::try_new(c.clone(), f64::EPSILON, 1600).unwrap();
-            sink += e.eigenvalues[0];
-        }
-        println!("eig 6x6: {:.3} us {sink}", t.elapsed().as_secs_f64() * 10.0);
-        // nearly diagonal
-        let e = SymmetricEigen::new(c.clone());
-        let mut r = e.eigenvectors.transpose() * &c * &e.eigenvectors;
-        for i in 0..6 {
-            for j in 0..6 {
-                if i != j {
-                    r[(i, j)] = 0.01 * (i + j) as f64;
-                }
-            }
-        }
-        let t = std::time::Instant::now();
-        for _ in 0..100_000 {
-            let e = SymmetricEigen::try_new(r.clone(), f64::EPSILON, 1600).unwrap();
-            sink += e.eigenvalues[0];
-        }
-        println!(
-            "eig 6x6 near-diagonal: {:.3} us {sink}",
-            t.elapsed().as_secs_f64() * 10.0
-        );
-        let cs = nalgebra::Matrix6::<f64>::from_fn(|i, j| c[(i, j)]);
-        let t = std::time::Instant::now();
-        for _ in 0..100_000 {
-            let e = SymmetricEigen::try_new(cs, f64::EPSILON, 1600).unwrap();
-            sink += e.eigenvalues[0];
-        }
-        println!(
-            "eig static 6x6: {:.3} us {sink}",
-            t.elapsed().as_secs_f64() * 10.0
-        );
-        let t = std::time::Instant::now();
-        for _ in 0..100_000 {
-            let e = SymmetricEigen::try_new(c.clone(), f64::EPSILON, 1600).unwrap();
-            sink += e.eigenvalues[0];
-        }
-        println!(
-            "eig 6x6 again: {:.3} us {sink}",
-            t.elapsed().as_secs_f64() * 10.0
-        );
-        for eps in [1e-14, 1e-12, 1e-10] {
-            let t = std::time::Instant::now();
-            for _ in 0..100_000 {
-                let e = SymmetricEigen::try_new(c.clone(), eps, 1600).unwrap();
-                sink += e.eigenvalues[0];
-            }
-            println!(
-                "eig 6x6 eps {eps}: {:.3} us {sink}",
-                t.elapsed().as_secs_f64() * 10.0
-            );
-        }
-    }
-
-    #[test]
-    fn explore2() {
-        let space = Space {
-            dims: (0..4)
-                .map(|_| Dim::Float {
-                    lo: 0.0,
-                    hi: 1.0,
-                    log: false,
-                })
-                .collect(),
-        };
-        let c = [0.3, 0.6, 0.45, 0.7];
-        let f = |x: &[f64]| Observed {
-            x: x.to_vec(),
-            values: Some(vec![x
-                .iter()
-                .enumerate()
-                .map(|(i, v)| 10f64.powf(i as f64) * (v - c[i]).powi(2))
-                .sum()]),
-            violation: 0.0,
-        };
-        for budget in [400, 600, 800, 1000, 1200] {
-            for seed in 0..3 {
-                let s = Cmaes {
-                    seed,
-                    ..Cmaes::default()
-                };
-                let h = drive(&s, &space, f, budget, 8);
-                let st = s.replay(&Model::of(&space), &h);
-                let err =
-                    st.m.iter()
-                        .zip(&c)
-                        .map(|(a, b)| (a - b).abs())
-                        .fold(0.0, f64::max);
-                println!(
-                    "ell {budget} seed {seed}: restarts {} sigma {:e} gen {} err {err:e} diag {:?}",
-                    st.restarts, st.sigma, st.generation, st.diag_d
-                );
-            }
-        }
-        let p = Problem::Gramacy;
-        for budget in [200, 400, 800, 1600] {
-            for seed in 0..5 {
-                let s = Cmaes {
-                    seed,
-                    ..Cmaes::default()
-                };
-                let h = drive(&s, &p.space(), |x| p.evaluate(x), budget, 8);
-                let st = s.replay(&Model::of(&p.space()), &h);
-                println!(
-                    "gram {budget} seed {seed}: restarts {} best {}",
-                    st.restarts,
-                    best_feasible(&h)
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn lag_explore() {
-        let space = Space {
-            dims: (0..6)
-                .map(|_| Dim::Float {
-                    lo: 0.0,
-                    hi: 1.0,
-                    log: false,
-                })
-                .collect(),
-        };
-        let f = |x: &[f64]| Observed {
-            x: x.to_vec(),
-            values: Some(vec![x
-                .iter()
-                .enumerate()
-                .map(|(i, v)| (v - 0.3 - 0.05 * i as f64).powi(2))
-                .sum()]),
-            violation: 0.0,
-        };
-        for batch in [1, 4, 8, 9, 18, 27] {
-            for seed in 0..3 {
-                let s = Cmaes {
-                    seed,
-                    ..Cmaes::default()
-                };
-                let h = drive(&s, &space, f, 1800, batch);
-                let first = h
-                    .iter()
-                    .position(|o| o.values.as_ref().unwrap()[0] <= 1e-12);
-                let st = s.replay(&Model::of(&space), &h);
-                println!(
-                    "batch {batch} seed {seed}: {first:?} restarts {} sigma {:e} gen {}",
-                    st.restarts, st.sigma, st.generation
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn hartmann_explore() {
-        let p = Problem::Hartmann6;
-        let target = p.optimum() + 1e-3;
-        for sigma0 in [0.25] {
-            let mut hits = Vec::new();
-            for seed in 0..10 {
-                let s = Cmaes {
-                    seed,
-                    sigma0,
-                    ..Cmaes::default()
-                };
-                let h = drive(&s, &p.space(), |x| p.evaluate(x), 4000, 8);
-                let first = h
-                    .iter()
-                    .position(|o| o.values.as_ref().unwrap()[0] <= target);
-                let st = s.replay(&Model::of(&p.space()), &h);
-                println!(
-                    "sigma0 {sigma0} seed {seed}: {first:?} restarts {} best {}",
-                    st.restarts,
-                    best_feasible(&h)
-                );
-                hits.push(first.map_or(usize::MAX, |v| v + 1));
-            }
-            hits.sort();
-            println!("sigma0 {sigma0}: median {} {}", hits[4], hits[5]);
-        }
     }
 }

@@ -59,7 +59,7 @@
 //! default from `measure_batch_modes`: at worst a little behind (it wins
 //! 41 % of the pairs of 40 seeds, Branin at batch 4 and 80 trials), it is
 //! clearly ahead early in a run at batches of 8 and 16 (76 % and 66 % on
-//! Branin at 40 trials), and even on Hartmann-6 (43 to 55 %).
+//! Branin at 40 trials), and level on Hartmann-6 (43 to 55 %).
 //!
 //! Start-up. While fewer than `startup` trials have finished, the batch is
 //! a Latin hypercube of max(startup, finished + n) strata per dimension
@@ -333,10 +333,10 @@ fn crowding<'a>(front: &[usize], objectives: &dyn Fn(usize) -> &'a [f64]) -> Vec
 }
 
 /// g's kernels (trial indices, in order) and weights: every bad trial
-/// with Optuna's ramp weight; past `MAX_BAD`, the latest half of that in
-/// full and, of the older ones, the newest of every run of `stride`
-/// trials with its run's total weight (so the mass is kept and the cost
-/// of a suggestion stays bounded).
+/// with Optuna's ramp weight; past `MAX_BAD` of them, the latest
+/// `MAX_BAD / 2` as they are and, of the older ones, the newest of every
+/// run of `stride` trials with its run's total weight (so g's mass is
+/// kept and the cost of a suggestion stays bounded).
 fn thin(bad: Vec<usize>) -> (Vec<usize>, Vec<f64>) {
     let weights = ramp(bad.len());
     if bad.len() <= MAX_BAD {
