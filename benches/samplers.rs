@@ -144,6 +144,7 @@ fn run(target: &Target, kind: &str, seed: u64, trials: usize, batch: usize) -> (
         objectives: target.objectives(),
         categorical: space.dims.iter().any(|d| d.is_categorical()),
         budget: trials,
+        dims: space.dims.len(),
     };
     let s = sampler(k, shape, seed);
     let mut b = 0u64;
@@ -238,6 +239,7 @@ fn main() {
                 objectives: target.objectives(),
                 categorical: false,
                 budget: 20_000,
+                dims: space.dims.len(),
             };
             let s = sampler(k, shape, 1);
             let reps = 5;

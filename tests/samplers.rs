@@ -57,7 +57,9 @@ fn adaptive_studies_are_identical_on_1_and_2_threads() {
         ("tpe", 2),
         ("nsga2", 2),
         ("cmaes", 1),
+        // auto on this numeric space runs the GP, for one objective and two.
         ("auto", 1),
+        ("auto", 2),
     ] {
         let s = spec(kind, 36, objectives, "");
         let (one, two, store) = rt.block_on(async {
@@ -126,7 +128,7 @@ fn done_trials(url: &str) -> i64 {
 /// run, trial by trial.
 #[test]
 fn killed_and_resumed_adaptive_studies_equal_straight_runs() {
-    for (kind, objectives) in [("tpe", 1), ("nsga2", 2), ("cmaes", 1)] {
+    for (kind, objectives) in [("tpe", 1), ("nsga2", 2), ("cmaes", 1), ("auto", 1)] {
         let dir = TempDir::new(&format!("samplers-kill-{kind}"));
         let url = dir.sqlite("k.db");
         let s = spec(kind, 96, objectives, "");

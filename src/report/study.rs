@@ -39,7 +39,7 @@ pub struct Summary {
 /// A spec's sampler as users read it: its kind, and for `auto` the kind it
 /// runs, with the batch for adaptive ones: `auto (tpe), batches of 8`.
 pub fn sampler_label(spec: &StudySpec) -> String {
-    use crate::study::ask::{resolve, Shape, Varying};
+    use crate::study::ask::{describe, Shape, Varying};
     let kind = spec.sampler.kind;
     if !kind.is_adaptive() {
         return kind.as_str().to_string();
@@ -47,7 +47,7 @@ pub fn sampler_label(spec: &StudySpec) -> String {
     let shape = Shape::of(spec, &Varying::of(spec).space);
     let name = match kind {
         crate::study::space::SamplerKind::Auto => {
-            format!("auto ({})", resolve(kind, shape).as_str())
+            format!("auto ({})", describe(shape))
         }
         k => k.as_str().to_string(),
     };

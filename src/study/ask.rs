@@ -9,14 +9,18 @@
 //! the same spec and seed give the same trials on 1 or 2 threads, on local
 //! or PostgreSQL workers, and after a kill and resume.
 //!
-//! `auto` chooses: TPE (multivariate, constant liar) for one objective and
-//! for several, with 10 space-filling start-up trials; the rule and its
-//! measurements are in the README ("Samplers").
+//! `auto` chooses (see [`describe`]): for one objective over float,
+//! log-float and integer parameters, a Gaussian process with expected
+//! improvement and the probability of feasibility (`gp.rs`), after d + 2
+//! space-filling trials (5 to 8), while the history holds fewer than
+//! [`GP_HISTORY`] trials, then TPE; for several objectives or any
+//! categorical parameter, TPE (multivariate, constant liar) after 10. The
+//! rule and its measurements are in the README ("Samplers").
 
 use super::pareto::{objectives, violation};
 use super::run::Metrics;
 use super::sampler::adaptive::{constrained_dominates, Dim, Observed, Sampler, Space};
-use super::sampler::{cmaes::Cmaes, draw, nsga2::Nsga2, tpe::Tpe, Params, Rng};
+use super::sampler::{cmaes::Cmaes, draw, gp::Gp, nsga2::Nsga2, tpe::Tpe, Params, Rng};
 use super::space::{SamplerKind, StudySpec};
 
 /// The varying parameters of a spec as a sampler's space, and the fixed
@@ -93,6 +97,8 @@ pub struct Shape {
     /// Whether a parameter is categorical (`choices`).
     pub categorical: bool,
     pub budget: usize,
+    /// The number of varying parameters.
+    pub dims: usize,
 }
 
 impl Shape {
@@ -101,11 +107,13 @@ impl Shape {
             objectives: spec.objectives.len(),
             categorical: space.dims.iter().any(Dim::is_categorical),
             budget: spec.sampler.trials,
+            dims: space.dims.len(),
         }
     }
 }
 
-/// The sampler a kind runs on a search of this shape: `auto` is TPE.
+/// The sampler a kind runs on a search of this shape: `auto` is TPE, or
+/// the GP (then TPE) on one objective without categorical parameters.
 pub fn resolve(kind: SamplerKind, _shape: Shape) -> SamplerKind {
     match kind {
         SamplerKind::Auto => SamplerKind::Tpe,
@@ -113,22 +121,78 @@ pub fn resolve(kind: SamplerKind, _shape: Shape) -> SamplerKind {
     }
 }
 
-/// Space-filling start-up trials of `auto` (and of `tpe`).
+/// Whether `auto` runs the GP on a search of this shape.
+pub fn auto_runs_gp(shape: Shape) -> bool {
+    (1..=2).contains(&shape.objectives) && !shape.categorical && shape.dims >= 1
+}
+
+/// What `auto` runs on a search of this shape, as users read it.
+pub fn describe(shape: Shape) -> String {
+    if auto_runs_gp(shape) {
+        if shape.budget > GP_HISTORY {
+            format!("gp, tpe from trial {GP_HISTORY}")
+        } else {
+            "gp".into()
+        }
+    } else {
+        "tpe".into()
+    }
+}
+
+/// Space-filling start-up trials of `auto` (and of `tpe`) when it runs
+/// TPE.
 pub const STARTUP_TRIALS: usize = 10;
+
+/// The history past which `auto` hands a GP search over to TPE: an exact
+/// GP costs O(n^3) per fit, and by then the search has found its basin.
+pub const GP_HISTORY: usize = 256;
+
+/// `auto` on a one-objective numeric search: the GP while the history is
+/// small, TPE after.
+struct Auto {
+    gp: Gp,
+    tpe: Tpe,
+}
+
+impl Sampler for Auto {
+    fn suggest(
+        &self,
+        space: &Space,
+        history: &[Observed],
+        n: usize,
+        rng: &mut Rng,
+    ) -> Vec<Vec<f64>> {
+        if history.len() < GP_HISTORY {
+            self.gp.suggest(space, history, n, rng)
+        } else {
+            self.tpe.suggest(space, history, n, rng)
+        }
+    }
+}
 
 /// The adaptive sampler of a kind (grid, random and LHS are not: they
 /// draw up front, see [`draw`]).
 pub fn sampler(kind: SamplerKind, shape: Shape, seed: u64) -> Box<dyn Sampler + Send + Sync> {
+    let tpe = Tpe {
+        startup: STARTUP_TRIALS,
+        ..Tpe::default()
+    };
+    if kind == SamplerKind::Auto && auto_runs_gp(shape) {
+        return Box::new(Auto {
+            gp: Gp {
+                startup: super::sampler::gp::startup_for(shape.dims),
+                ..Gp::default()
+            },
+            tpe,
+        });
+    }
     match resolve(kind, shape) {
         SamplerKind::Nsga2 => Box::new(Nsga2::default()),
         SamplerKind::Cmaes => Box::new(Cmaes {
             seed,
             ..Cmaes::default()
         }),
-        _ => Box::new(Tpe {
-            startup: STARTUP_TRIALS,
-            ..Tpe::default()
-        }),
+        _ => Box::new(tpe),
     }
 }
 

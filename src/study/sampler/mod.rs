@@ -6,6 +6,7 @@
 
 pub mod adaptive;
 pub mod cmaes;
+pub mod gp;
 pub mod nsga2;
 pub mod problems;
 pub mod tpe;

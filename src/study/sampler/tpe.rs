@@ -198,7 +198,7 @@ fn from_model(d: &Dim, u: f64) -> f64 {
 }
 
 /// The start-up batch (see the module's comment).
-fn latin_hypercube(
+pub(super) fn latin_hypercube(
     space: &Space,
     history: &[Observed],
     n: usize,
