@@ -12,7 +12,8 @@
 //! Run: cargo bench --bench samplers   (TRIALS=, SEEDS=, PROBLEMS=a,b, SAMPLERS=a,b to narrow)
 
 use feedopt::study::ask::{batch_seed, sampler, Shape, Varying};
-use feedopt::study::sampler::adaptive::{Observed, Space};
+use feedopt::study::sampler::adaptive::{Observed, Sampler, Space};
+use feedopt::study::sampler::gp::{self, Fantasy, Gp};
 use feedopt::study::sampler::problems::Problem;
 use feedopt::study::sampler::{latin_hypercube, Rng};
 use feedopt::study::space::{Direction, SamplerKind, DEFAULT_BATCH};
@@ -146,7 +147,15 @@ fn run(target: &Target, kind: &str, seed: u64, trials: usize, batch: usize) -> (
         budget: trials,
         dims: space.dims.len(),
     };
-    let s = sampler(k, shape, seed);
+    let s: Box<dyn Sampler + Send + Sync> = if kind == "gp-liar" {
+        Box::new(Gp {
+            startup: gp::startup_for(space.dims.len()),
+            fantasy: Fantasy::Liar,
+            ..Gp::default()
+        })
+    } else {
+        sampler(k, shape, seed)
+    };
     let mut b = 0u64;
     while history.len() < trials {
         let n = batch.min(trials - history.len());
@@ -289,19 +298,39 @@ fn main() {
         }
     }
 
-    // The batch trade-off: auto on Branin and Hartmann-6, batch 1 to 16.
+    // The batch trade-off: auto on Branin, Hartmann-6 and the gear + PI
+    // problem, batch 1 to 16, and the GP's constant liar beside its
+    // Kriging believer at 8 and 16.
     let trade_off = std::env::var("BATCHES").map_or(true, |v| v != "0");
-    for target in [
+    let mut trade_targets = vec![
         Target::Problem(Problem::Branin),
         Target::Problem(Problem::Hartmann6),
-    ] {
-        for batch in [1usize, 4, 8, 16].into_iter().filter(|_| trade_off) {
+    ];
+    if std::env::var("PROBLEMS").map_or(true, |p| p.contains("gear-pi")) {
+        trade_targets.push(Target::Spec("gear-pi", spec("gear-pi-study.json")));
+    }
+    for target in trade_targets.iter().filter(|_| trade_off) {
+        let settings = [
+            (1usize, "auto"),
+            (4, "auto"),
+            (8, "auto"),
+            (16, "auto"),
+            (8, "gp-liar"),
+            (16, "gp-liar"),
+        ];
+        for (batch, kind) in settings {
+            let t = Instant::now();
             let results: Vec<Vec<Value>> = (0..seeds)
                 .into_par_iter()
-                .map(|seed| run(&target, "auto", seed, trials, batch).0)
+                .map(|seed| run(target, kind, seed, trials, batch).0)
                 .collect();
+            eprintln!(
+                "{:<10} {kind}-b{batch} {:.1} s",
+                target.name(),
+                t.elapsed().as_secs_f64()
+            );
             for (seed, tr) in results.into_iter().enumerate() {
-                runs.push(json!({"problem": format!("{}-batch", target.name()), "sampler": format!("auto-b{batch}"),
+                runs.push(json!({"problem": format!("{}-batch", target.name()), "sampler": format!("{kind}-b{batch}"),
                                  "seed": seed, "trials": tr}));
             }
         }

@@ -366,6 +366,9 @@ def table(prob: Problem, budgets: list[int], tol: float) -> list[str]:
     lines.append("  ".join("-" * w for w in widths))
     lines += [line(r) for r in rows]
 
+    if n_obj == 1:
+        lines += reach_line(prob, opt, 0.01) + reach_line(prob, opt, 0.001)
+
     # verdict: feedopt auto vs Optuna's default, at every budget from VERDICT_FROM on
     autos = [n for n, e in prob.samplers.items() if n == "auto" or (n.startswith("auto (") and not is_optuna(n, e))]
     optunas = [n for n, e in prob.samplers.items() if is_optuna(n, e)]
@@ -404,6 +407,31 @@ def table(prob: Problem, budgets: list[int], tol: float) -> list[str]:
         lines.append(f"verdict {prob.name}: feedopt {a} median at least as good as {o} at every budget "
                      f"from {VERDICT_FROM}: {verdict}  [{'; '.join(detail)}]")
     return lines
+
+
+def reach_line(prob: Problem, opt: float | None, tol: float = 0.01) -> list[str]:
+    """Median trials (over seeds) until the best feasible value is within `tol`
+    (relative) of the best known: the optimum when known, else the best any run found."""
+    sign = -1.0 if (prob.directions or ["min"])[0] == "max" else 1.0
+    values = [sign * t["values"][0] for s in prob.samplers.values() for r in s["runs"]
+              for t in r.get("trials", []) if feasible(t)]
+    if not values:
+        return []
+    best = sign * opt if opt is not None else min(values)
+    goal = best + tol * abs(best)
+    parts = []
+    for name, entry in prob.samplers.items():
+        need = []
+        for r in entry["runs"]:
+            trials = r.get("trials", [])
+            hit = next((i + 1 for i, t in enumerate(trials) if feasible(t) and sign * t["values"][0] <= goal), None)
+            need.append(hit if hit is not None else math.inf)
+        need.sort()
+        med = quantile(need, 0.5) if need else math.inf
+        longest = max((len(r.get("trials", [])) for r in entry["runs"]), default=0)
+        parts.append(f"{name} {fmt(med) if math.isfinite(med) else f'>{longest}'}")
+    what = "optimum" if opt is not None else "best known"
+    return [f"trials to within {tol:.1%} of the {what} ({fmt(sign * best)}), median over seeds: " + ", ".join(parts)]
 
 
 def main() -> int:

@@ -37,7 +37,7 @@ pub struct Summary {
 }
 
 /// A spec's sampler as users read it: its kind, and for `auto` the kind it
-/// runs, with the batch for adaptive ones: `auto (tpe), batches of 8`.
+/// runs, with the batch for adaptive ones: `auto (gp), batches of 8`.
 pub fn sampler_label(spec: &StudySpec) -> String {
     use crate::study::ask::{describe, Shape, Varying};
     let kind = spec.sampler.kind;
@@ -121,7 +121,7 @@ pub struct StudyView {
     pub created_at: f64,
     pub started_at: Option<f64>,
     pub finished_at: Option<f64>,
-    /// The sampler: `lhs`, `tpe, batches of 8`, `auto (tpe), batches of 8`.
+    /// The sampler: `lhs`, `tpe, batches of 8`, `auto (gp), batches of 8`.
     pub sampler: String,
     /// Why the study stopped before its budget (`null` when it did not).
     pub stop_reason: Option<String>,

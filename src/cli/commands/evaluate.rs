@@ -19,7 +19,8 @@ use std::io::{BufRead, Write};
 
 enum Target {
     Problem(Problem),
-    Spec(Box<StudySpec>),
+    /// A spec and its fixed parameters (built once, not per line).
+    Spec(Box<StudySpec>, Params),
 }
 
 fn describe_dim(name: &str, d: &Dim) -> Value {
@@ -42,7 +43,11 @@ pub fn run(args: &EvaluateArgs) -> Result<(), CliError> {
                 Problem::ALL.map(|p| p.name()).join(", ")
             ))
         })?),
-        (None, Some(path)) => Target::Spec(Box::new(load::study(path)?)),
+        (None, Some(path)) => {
+            let spec = load::study(path)?;
+            let fixed = Varying::of(&spec).fixed;
+            Target::Spec(Box::new(spec), fixed)
+        }
         _ => {
             return Err(CliError::Usage(
                 "give --problem NAME or --spec FILE.json".into(),
@@ -67,7 +72,7 @@ pub fn run(args: &EvaluateArgs) -> Result<(), CliError> {
                        "constraints": if constrained { 2 } else { 0 }, "optimum": p.optimum()}),
             )
         }
-        Target::Spec(spec) => {
+        Target::Spec(spec, _) => {
             let v = Varying::of(spec);
             let names: Vec<String> = v.names.iter().map(|n| n.to_string()).collect();
             let params: Vec<Value> = names
@@ -136,9 +141,8 @@ fn answer(target: &Target, names: &[String], p: &serde_json::Map<String, Value>)
                 }
             }
         }
-        Target::Spec(spec) => {
-            let v = Varying::of(spec);
-            let mut params: Params = v.fixed.clone();
+        Target::Spec(spec, fixed) => {
+            let mut params: Params = fixed.clone();
             for n in names {
                 match get(n) {
                     Some(x) => {

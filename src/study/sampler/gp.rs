@@ -34,7 +34,9 @@
 //! predicted mean as a fantasy value (the hyperparameters kept, the
 //! Cholesky factor extended by one row), so the next point's variance
 //! there is near zero and it goes elsewhere, and the incumbent drops to
-//! the fantasy when that is predicted feasible and better.
+//! the fantasy when that is predicted feasible and better. The constant
+//! liar (the worst value seen as the fantasy, the incumbent kept) is the
+//! option the bench sets beside it (`gp-liar`).
 //!
 //! Cost. A fit is O(n^3) per likelihood evaluation and a candidate
 //! O(n^2); `auto` hands over to TPE once the history is larger than
@@ -55,6 +57,17 @@ pub struct Gp {
     /// Best candidates refined by local search, and the steps of each.
     pub refined: usize,
     pub steps: usize,
+    /// The value a chosen point of a batch is given before the next.
+    pub fantasy: Fantasy,
+}
+
+/// How the points of one batch are kept apart.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fantasy {
+    /// The Kriging believer: the model's own mean there.
+    Believer,
+    /// The constant liar (max): the worst value observed.
+    Liar,
 }
 
 impl Default for Gp {
@@ -64,6 +77,7 @@ impl Default for Gp {
             candidates: 512,
             refined: 3,
             steps: 30,
+            fantasy: Fantasy::Believer,
         }
     }
 }
@@ -238,10 +252,12 @@ impl Sampler for Gp {
                 let (cm, _) = c.predict(&u, &mut scratch);
                 c.believe(&u, cm, &mut scratch);
             }
+            let liar = self.fantasy == Fantasy::Liar;
             for (o, mean) in objectives.iter_mut().zip(&means) {
-                o.believe(&u, *mean, &mut scratch);
+                let z = if liar { o.worst() } else { *mean };
+                o.believe(&u, z, &mut scratch);
             }
-            if feasible_fantasy {
+            if feasible_fantasy && !liar {
                 target.add(&objectives, &means);
             }
             anchors.insert(0, u.clone());
@@ -476,6 +492,10 @@ impl Model {
 
     fn standard(&self, y: f64) -> f64 {
         (y - self.mean) / self.scale
+    }
+
+    fn worst(&self) -> f64 {
+        self.z.iter().copied().fold(f64::NEG_INFINITY, f64::max)
     }
 
     fn unstandard(&self, z: f64) -> f64 {
@@ -974,5 +994,41 @@ mod tests {
             .collect();
         v.sort_by(f64::total_cmp);
         assert!(v[1] > 0.6, "median hypervolume {v:?}");
+    }
+
+    /// The cost of one suggestion at the largest history `auto` gives the
+    /// GP (255 trials), per point in a batch of 8 and for one point alone.
+    #[test]
+    #[ignore]
+    fn measure_suggestion_cost_at_255_trials() {
+        for p in [
+            Problem::Branin,
+            Problem::Hartmann6,
+            Problem::Gramacy,
+            Problem::Zdt1,
+        ] {
+            let space = p.space();
+            let mut rng = Rng::new(1);
+            let history: Vec<Observed> = (0..255)
+                .map(|_| p.evaluate(&space.random(&mut rng)))
+                .collect();
+            let gp = Gp {
+                startup: startup_for(space.dims.len()),
+                ..Gp::default()
+            };
+            for n in [8usize, 1] {
+                let t = std::time::Instant::now();
+                let reps = 3;
+                for r in 0..reps {
+                    std::hint::black_box(gp.suggest(&space, &history, n, &mut Rng::new(r)));
+                }
+                let ms = t.elapsed().as_secs_f64() * 1e3 / (reps as usize * n) as f64;
+                println!(
+                    "{} ({}-D): {ms:.1} ms per point, batch of {n}, 255 trials",
+                    p.name(),
+                    space.dims.len()
+                );
+            }
+        }
     }
 }
