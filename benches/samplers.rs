@@ -235,14 +235,16 @@ fn main() {
                 }
             })
             .collect();
-        for kind in ["tpe", "nsga2", "cmaes"] {
+        // auto with this history runs TPE (the GP hands over at 256).
+        for kind in ["tpe", "nsga2", "cmaes", "auto"] {
             if kind == "cmaes" && target.objectives() > 1 {
                 continue;
             }
             let k = match kind {
                 "tpe" => SamplerKind::Tpe,
                 "nsga2" => SamplerKind::Nsga2,
-                _ => SamplerKind::Cmaes,
+                "cmaes" => SamplerKind::Cmaes,
+                _ => SamplerKind::Auto,
             };
             let shape = Shape {
                 objectives: target.objectives(),

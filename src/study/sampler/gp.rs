@@ -38,8 +38,10 @@
 //! liar (the worst value seen as the fantasy, the incumbent kept) is the
 //! option the bench sets beside it (`gp-liar`).
 //!
-//! Cost. A fit is O(n^3) per likelihood evaluation and a candidate
-//! O(n^2); `auto` hands over to TPE once the history is larger than
+//! Cost. A likelihood evaluation is O(m^3) on the m <= 96 points the
+//! hyperparameters are fitted on (past 96 trials the best half and a
+//! stride through the rest), the factor O(n^3) once per batch and a
+//! candidate O(n^2); `auto` hands over to TPE once the history is larger than
 //! [`crate::study::ask::GP_HISTORY`], so the cost stays bounded on long
 //! studies.
 
@@ -461,11 +463,12 @@ impl Model {
         let mut theta0 = vec![length_mean; d];
         theta0.extend([0.0, NOISE_PRIOR.0]);
         let (lo, hi) = bounds(d);
-        let objective = |t: &[f64]| neg_log_posterior(d, &x, &z, t, length_mean);
-        let theta = lbfgs(objective, theta0.clone(), &lo, &hi, 60);
+        let (fx, fz) = fitting_subset(d, &x, &z);
+        let objective = |t: &[f64]| neg_log_posterior(d, &fx, &fz, t, length_mean);
+        let theta = lbfgs(objective, theta0.clone(), &lo, &hi, 50);
         // A fit that cannot factor (it should not: the noise is bounded
         // below) falls back to the start.
-        let theta = if neg_log_posterior(d, &x, &z, &theta, length_mean).is_some() {
+        let theta = if neg_log_posterior(d, &fx, &fz, &theta, length_mean).is_some() {
             theta
         } else {
             theta0
@@ -592,6 +595,38 @@ impl Model {
         self.z.push(z);
         self.solve_alpha();
     }
+}
+
+/// The most points the hyperparameters are fitted on (each likelihood
+/// evaluation is O(n^3)); the model itself conditions on every point.
+const FIT_POINTS: usize = 96;
+
+/// The points the hyperparameters are fitted on: all of them up to
+/// [`FIT_POINTS`]; past that the best half by target (where the search
+/// now works, so the lengthscales fit there) and an even stride through
+/// the rest in trial order (the whole space).
+fn fitting_subset(d: usize, x: &[f64], z: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let n = z.len();
+    if n <= FIT_POINTS {
+        return (x.to_vec(), z.to_vec());
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|a, b| z[*a].total_cmp(&z[*b]).then(a.cmp(b)));
+    let best = FIT_POINTS / 2;
+    let mut keep = vec![false; n];
+    order[..best].iter().for_each(|&i| keep[i] = true);
+    let rest: Vec<usize> = (0..n).filter(|&i| !keep[i]).collect();
+    let want = FIT_POINTS - best;
+    for k in 0..want {
+        keep[rest[k * rest.len() / want]] = true;
+    }
+    let chosen: Vec<usize> = (0..n).filter(|&i| keep[i]).collect();
+    let fx = chosen
+        .iter()
+        .flat_map(|&i| x[i * d..(i + 1) * d].iter().copied())
+        .collect();
+    let fz = chosen.iter().map(|&i| z[i]).collect();
+    (fx, fz)
 }
 
 fn bounds(d: usize) -> (Vec<f64>, Vec<f64>) {
@@ -928,7 +963,9 @@ mod tests {
     }
 
     #[test]
-    fn suggestions_are_legal_and_deterministic_over_integers() {
+    fn suggestions_are_legal_and_deterministic_over_integers_and_choices() {
+        // `auto` gives the GP no choices, but a GP asked for one treats it
+        // as ordinal and still answers listed values.
         let space = Space {
             dims: vec![
                 Dim::Int { lo: 3, hi: 9 },
@@ -937,16 +974,19 @@ mod tests {
                     hi: 1.0,
                     log: true,
                 },
+                Dim::Choice(vec![24.0, 30.0, 36.0]),
             ],
         };
         let f = |x: &[f64]| Observed {
             x: x.to_vec(),
-            values: Some(vec![(x[0] - 6.0).powi(2) + (x[1].ln() + 3.0).powi(2)]),
+            values: Some(vec![
+                (x[0] - 6.0).powi(2) + (x[1].ln() + 3.0).powi(2) + (x[2] - 30.0).abs() / 6.0,
+            ]),
             violation: 0.0,
         };
         let gp = Gp::default();
         let mut history = Vec::new();
-        for b in 0..6 {
+        for b in 0..8 {
             let a = gp.suggest(&space, &history, 4, &mut Rng::new(b));
             let again = gp.suggest(&space, &history, 4, &mut Rng::new(b));
             assert_eq!(a, again);
@@ -955,7 +995,9 @@ mod tests {
                 history.push(f(&x));
             }
         }
-        assert_eq!(best(&history) < 0.05, true, "{}", best(&history));
+        // 32 trials find the optimum's cell and choice, and its log float
+        // to within exp(+-0.22).
+        assert!(best(&history) < 0.05, "{}", best(&history));
     }
 
     #[test]
