@@ -116,8 +116,9 @@ pub struct Constraint {
 
 /// How a study's trials are chosen. `grid`, `random` and `lhs` draw every
 /// trial up front; `tpe`, `nsga2` and `cmaes` suggest each batch from the
-/// results of the earlier ones; `auto` (the default) picks one of those by
-/// the objectives and the parameters (README, "Samplers").
+/// results of the earlier ones; `auto` (the default) runs a Gaussian
+/// process on one or two objectives over numeric parameters, else TPE
+/// (README, "Samplers").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum SamplerKind {
