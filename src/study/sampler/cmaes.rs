@@ -937,6 +937,9 @@ mod tests {
         );
     }
 
+    /// One call's cost at 10 000 trials of Hartmann-6 (a run in batches of
+    /// 8), for n = 1 and n = 8: the mean over 3 rounds of 300 calls, per
+    /// call and per point.
     #[test]
     #[ignore]
     fn suggestion_cost_at_10000_trials() {
@@ -944,21 +947,28 @@ mod tests {
         let space = p.space();
         let h = drive(&s, &space, |_, x| p.evaluate(x), 10_000, 8, |_| false);
         let st = s.replay(&Model::of(&space), &h);
-        let (calls, mut sink, mut means) = (300, 0.0, Vec::new());
-        for round in 0..3 {
-            let t = std::time::Instant::now();
-            for k in 0..calls {
-                sink += s.suggest(&space, &h, 1, &mut Rng::new(round * calls + k))[0][0];
-            }
-            means.push(t.elapsed().as_secs_f64() / calls as f64 * 1e3);
-        }
         println!(
-            "one suggestion at {} trials ({} generations, {} restarts, lambda {}): \
-             {means:.3?} ms per call in 3 rounds of {calls} (checksum {sink:.3})",
+            "hartmann6 at {} trials: {} generations, {} restarts, lambda {}",
             h.len(),
             st.replayed,
             st.restarts,
             st.p.lambda,
         );
+        for n in [1, 8] {
+            let (calls, mut sink, mut means) = (300, 0.0, Vec::new());
+            for round in 0..3 {
+                let t = std::time::Instant::now();
+                for k in 0..calls {
+                    let xs = s.suggest(&space, &h, n, &mut Rng::new(round * calls + k));
+                    sink += xs[0][0];
+                }
+                means.push(t.elapsed().as_secs_f64() / calls as f64 * 1e3);
+            }
+            let points: Vec<f64> = means.iter().map(|m| m / n as f64).collect();
+            println!(
+                "n = {n}: {means:.3?} ms a call, {points:.3?} ms a point in 3 rounds of \
+                 {calls} (checksum {sink:.3})"
+            );
+        }
     }
 }

@@ -757,8 +757,9 @@ mod tests {
     }
 
     /// One suggestion's cost with 10 000 finished trials (ZDT1: 30
-    /// dimensions, 2 objectives, 200 generations to replay): the mean over
-    /// calls, and the median, which a loaded machine disturbs less.
+    /// dimensions, 2 objectives, 200 generations to replay), for calls with
+    /// n = 1 and n = 8: the mean over calls, and the median, which a loaded
+    /// machine disturbs less, per call and per point.
     #[test]
     #[ignore]
     fn measure_suggestion_cost() {
@@ -775,7 +776,11 @@ mod tests {
             let mean = us.iter().sum::<f64>() / us.len() as f64;
             us.sort_by(f64::total_cmp);
             let median = us[us.len() / 2];
-            println!("10 000 trials, n = {n}: mean {mean:.0} us, median {median:.0} us per call");
+            let per_point = median / n as f64;
+            println!(
+                "ZDT1, 10 000 trials, n = {n}: mean {mean:.0} us, median {median:.0} us \
+                 a call, {per_point:.0} us a point"
+            );
         }
     }
 }

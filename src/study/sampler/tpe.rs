@@ -986,59 +986,81 @@ mod tests {
         }
     }
 
-    /// Suggestion cost with 10 000 finished trials (run in release mode).
+    /// The median of 21 timed calls, in ms; call r draws from `Rng::new(r)`.
+    fn median_ms(mut call: impl FnMut(&mut Rng) -> Vec<Vec<f64>>) -> f64 {
+        let mut ms: Vec<f64> = (0..21)
+            .map(|r| {
+                let mut rng = Rng::new(r);
+                let start = std::time::Instant::now();
+                std::hint::black_box(call(&mut rng));
+                start.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        ms.sort_by(f64::total_cmp);
+        ms[10]
+    }
+
+    /// 10 000 trials on [0, 1]^d as in a long run: 70 % of the
+    /// coordinates near an optimum at 0.3, one objective.
+    fn near_optimum_history(d: usize) -> Vec<Observed> {
+        let mut rng = Rng::new(1);
+        let mut coordinate = |i: usize| {
+            if i % 10 < 7 {
+                (0.3 + 0.05 * rng.normal()).clamp(0.0, 1.0)
+            } else {
+                rng.uniform()
+            }
+        };
+        let mut trial = |i: usize| {
+            let x: Vec<f64> = (0..d).map(|_| coordinate(i)).collect();
+            let y = x.iter().map(|v| (v - 0.3) * (v - 0.3)).sum();
+            Observed {
+                x,
+                values: Some(vec![y]),
+                violation: 0.0,
+            }
+        };
+        (0..10_000).map(&mut trial).collect()
+    }
+
+    /// Suggestion cost with 10 000 finished trials (run in release mode):
+    /// the median call with n = 1 and with n = 8, on 4-D and 6-D single-
+    /// objective histories and on ZDT1 (30-D, two objectives; the history
+    /// of a TPE run of 10 000 trials in batches of 8).
     #[test]
     #[ignore]
     fn measure_suggestion_cost() {
-        for d in [4, 6] {
-            let space = Space {
-                dims: vec![
-                    Dim::Float {
-                        lo: 0.0,
-                        hi: 1.0,
-                        log: false
-                    };
-                    d
-                ],
-            };
-            let mut rng = Rng::new(1);
-            // As in a long run: 70 % of the trials near an optimum.
-            let mut coordinate = |i: usize| {
-                if i % 10 < 7 {
-                    (0.3 + 0.05 * rng.normal()).clamp(0.0, 1.0)
-                } else {
-                    rng.uniform()
-                }
-            };
-            let mut trial = |i: usize| {
-                let x: Vec<f64> = (0..d).map(|_| coordinate(i)).collect();
-                let y = x.iter().map(|v| (v - 0.3) * (v - 0.3)).sum();
-                Observed {
-                    x,
-                    values: Some(vec![y]),
-                    violation: 0.0,
-                }
-            };
-            let history: Vec<Observed> = (0..10_000).map(&mut trial).collect();
-            for (batch_mode, n) in [
-                (BatchMode::ConstantLiar, 1),
-                (BatchMode::ConstantLiar, 8),
-                (BatchMode::Independent, 8),
-            ] {
+        let unit = |d: usize| Space {
+            dims: vec![
+                Dim::Float {
+                    lo: 0.0,
+                    hi: 1.0,
+                    log: false
+                };
+                d
+            ],
+        };
+        let start = std::time::Instant::now();
+        let zdt1 = drive(Some(&Tpe::default()), Problem::Zdt1, 10_000, 8, 1);
+        println!("(ZDT1's history: {:.1} s)", start.elapsed().as_secs_f64());
+        let cases = [
+            ("4-D, one objective", unit(4), near_optimum_history(4)),
+            ("6-D, one objective", unit(6), near_optimum_history(6)),
+            ("ZDT1, 30-D, two objectives", Problem::Zdt1.space(), zdt1),
+        ];
+        for (label, space, history) in &cases {
+            for batch_mode in [BatchMode::ConstantLiar, BatchMode::Independent] {
                 let tpe = Tpe {
                     batch_mode,
                     ..Tpe::default()
                 };
-                let mut ms: Vec<f64> = (0..21)
-                    .map(|r| {
-                        let start = std::time::Instant::now();
-                        std::hint::black_box(tpe.suggest(&space, &history, n, &mut Rng::new(r)));
-                        start.elapsed().as_secs_f64() * 1e3
-                    })
-                    .collect();
-                ms.sort_by(f64::total_cmp);
-                let (call, point) = (ms[10], ms[10] / n as f64);
-                println!("{d} dims, 10 000 trials, {batch_mode:?}, n = {n}: {call:.3} ms a call, {point:.3} ms a point");
+                let one = median_ms(|rng| tpe.suggest(space, history, 1, rng));
+                let eight = median_ms(|rng| tpe.suggest(space, history, 8, rng));
+                println!(
+                    "{label}, 10 000 trials, {batch_mode:?}: n = 1 {one:.3} ms a call; \
+                     n = 8 {eight:.3} ms a call, {:.3} ms a point",
+                    eight / 8.0
+                );
             }
         }
     }
