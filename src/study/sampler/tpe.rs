@@ -67,13 +67,22 @@
 //! successive start-up batches extend one design instead of repeating.
 //!
 //! Cost. A group's kernels share their bandwidths, so a kernel's log
-//! density is a constant (its weight and truncation, computed once per
-//! call) minus a weighted squared distance: g is a flat dimension-major
-//! array swept once per candidate by loops that vectorise (with a
-//! branch-free exponential). Past 2048 bad trials g is thinned ([`thin`]):
-//! with 10 000 finished trials in 6 dimensions a point then costs about
-//! 0.8 ms on one core and a batch of 8 with the liar 2.4 ms, against 3.3
-//! and 11 ms with every bad trial (`measure_suggestion_cost`).
+//! density is a constant (its weight, its truncation and -h c^2, with
+//! h = 1 / (2 sigma^2), computed once per call) plus x times 2 h c in each
+//! Gaussian dimension, plus -h x^2, which every kernel shares: g is a flat
+//! dimension-major array swept once per candidate by one multiply-add per
+//! kernel and dimension, then a branch-free exponential. The truncation
+//! terms are branch-free as well (the tail beyond 5.5 sigma, under the
+//! tail formula's own error of 1.5e-7, counts as 0, so that of the far
+//! bound is mostly not computed). Both loops vectorise, and run compiled
+//! for AVX2 where the processor has it, with the same results bit for bit
+//! ([`has_avx2`]). Past [`max_bad`] bad trials g is thinned ([`thin`]):
+//! 2048 up to 8 dimensions, fewer beyond, as kernels times dimensions set
+//! the cost. With two objectives the split sorts only the points that the
+//! fronts of the latest 1024 leave ([`pareto_best_2d`]), about O(N), not
+//! O(N x front). None of this changes a suggestion beyond rounding except
+//! the thinning in more than 8 dimensions (`measure_suggestion_cost`
+//! prints the cost at 10 000 trials).
 
 use super::adaptive::{dominates, Dim, Observed, Sampler, Space};
 use super::Rng;
@@ -113,7 +122,10 @@ impl Default for Tpe {
 
 /// The largest good group, and how many of the latest bad trials weigh 1.
 const MAX_GOOD: usize = 25;
-/// The most kernels g keeps from the history (see [`thin`]).
+/// The most kernels g keeps from the history (see [`thin`]) in up to 8
+/// dimensions; in more, g keeps `MAX_BAD * 8 / D` (at least 64), so that
+/// kernels times dimensions, which a suggestion's cost follows, stay
+/// bounded ([`max_bad`]).
 const MAX_BAD: usize = 2048;
 /// Watanabe's minimum bandwidth in the unit cube.
 const MIN_BANDWIDTH: f64 = 0.01;
@@ -139,7 +151,7 @@ impl Sampler for Tpe {
         }
         let usable: Vec<&Observed> = history
             .iter()
-            .filter(|t| t.x.len() == dims.len() && t.x.iter().all(|v| v.is_finite()))
+            .filter(|t| t.x.len() == dims.len() && all_finite(&t.x))
             .collect();
         let good = good_group(&usable);
         let mut is_good = vec![false; usable.len()];
@@ -148,7 +160,7 @@ impl Sampler for Tpe {
         let liar = self.batch_mode == BatchMode::ConstantLiar;
         let b = self.bandwidth;
         let l = Parzen::new(dims, b, &usable, &good, &vec![1.0; good.len()], 0);
-        let (bad, weights) = thin(bad);
+        let (bad, weights) = thin(bad, max_bad(dims.len()));
         let lies = if liar { n } else { 0 };
         let mut g = Parzen::new(dims, b, &usable, &bad, &weights, lies);
 
@@ -179,11 +191,23 @@ impl Sampler for Tpe {
     }
 }
 
+/// Whether every value is finite, without the early exit of `all`, so
+/// that the loop vectorises (every trial's coordinates are read at each
+/// call).
+fn all_finite(x: &[f64]) -> bool {
+    x.iter().fold(true, |ok, v| ok & v.is_finite())
+}
+
 /// Appends x in the model's coordinates: the unit cube for floats and
 /// integers (cell centres), the category's index for choices.
 fn to_model(dims: &[Dim], x: &[f64], out: &mut Vec<f64>) {
     for (d, v) in dims.iter().zip(x) {
-        out.push(match d {
+        out.push(match *d {
+            // d.to_unit(d.legal(v)) for a finite v, written out for the
+            // common case, as every kernel's every coordinate comes here.
+            Dim::Float { lo, hi, log: false } if hi > lo => {
+                ((v.clamp(lo, hi) - lo) / (hi - lo)).clamp(0.0, 1.0)
+            }
             Dim::Choice(_) => d.index(*v) as f64,
             _ => d.to_unit(d.legal(*v)),
         });
@@ -233,6 +257,7 @@ pub(super) fn latin_hypercube(
 fn good_group(trials: &[&Observed]) -> Vec<usize> {
     let mut feasible = Vec::new();
     let mut infeasible = Vec::new();
+    let mut pairs = 0; // feasible trials with two objectives
     for (i, t) in trials.iter().enumerate() {
         match t.values.as_deref() {
             Some(v)
@@ -242,6 +267,7 @@ fn good_group(trials: &[&Observed]) -> Vec<usize> {
                     infeasible.push((t.violation, i));
                 } else {
                     feasible.push(i);
+                    pairs += usize::from(v.len() == 2);
                 }
             }
             _ => {}
@@ -249,7 +275,9 @@ fn good_group(trials: &[&Observed]) -> Vec<usize> {
     }
     let k = gamma(feasible.len() + infeasible.len());
     let objectives = |i: usize| trials[i].values.as_deref().unwrap_or(&[]);
-    let mut good = if feasible.iter().any(|&i| objectives(i).len() > 1) {
+    let mut good = if !feasible.is_empty() && pairs == feasible.len() {
+        pareto_best_2d(&feasible, k, &objectives)
+    } else if feasible.iter().any(|&i| objectives(i).len() > 1) {
         pareto_best(feasible, k, &objectives)
     } else {
         smallest(feasible.iter().map(|&i| (objectives(i)[0], i)).collect(), k)
@@ -306,6 +334,190 @@ fn pareto_best<'a>(
     chosen
 }
 
+/// (f1, f2, trial) of a trial with two finite objectives.
+type Point = (f64, f64, usize);
+
+/// How many of the latest points [`pareto_best_2d`] sorts first.
+const SAMPLE: usize = 1024;
+
+/// [`pareto_best`] for two objectives (the pool in trial order) without
+/// its O(N x front) passes, and without sorting all N points. The first
+/// fronts of a set sorted by (f1, f2) come from ENS-BS ([`first_fronts`]);
+/// to keep that set small, the fronts of the latest `SAMPLE` points are
+/// found first, and of all
+/// the points only those that no member of the sample's deepest front
+/// needed (the one at which the sample's fronts hold k points) dominates
+/// are kept: a point that such a member dominates lies at least one
+/// front deeper in the whole pool (adding points never lifts a point's
+/// front), and a point's front depends only on the points that dominate
+/// it, which survive too. So the survivors' first fronts are the pool's;
+/// when they hold fewer than k points, all points are sorted instead.
+/// The cut front is ordered as in [`pareto_best`], so the group is the
+/// same (the tests check it).
+fn pareto_best_2d<'a>(
+    pool: &[usize],
+    k: usize,
+    objectives: &impl Fn(usize) -> &'a [f64],
+) -> Vec<usize> {
+    if k == 0 {
+        return Vec::new();
+    }
+    // -0 read as +0, so that the sort's order and domination agree.
+    let point = |i: usize| {
+        let v = objectives(i);
+        (v[0] + 0.0, v[1] + 0.0, i)
+    };
+    let filtered = if pool.len() > 2 * SAMPLE {
+        filtered_fronts(pool, k, point)
+    } else {
+        None
+    };
+    let fronts = filtered.unwrap_or_else(|| {
+        let mut points: Vec<Point> = pool.iter().map(|&i| point(i)).collect();
+        first_fronts(&mut points, k)
+    });
+    let mut chosen = Vec::with_capacity(k);
+    for front in fronts {
+        if chosen.len() == k {
+            break;
+        }
+        let mut front: Vec<usize> = front.iter().map(|p| p.2).collect();
+        front.sort_unstable();
+        let room = k - chosen.len();
+        if front.len() > room {
+            let distance = crowding(&front, objectives);
+            let mut order: Vec<usize> = (0..front.len()).collect();
+            order.sort_by(|&a, &b| distance[b].total_cmp(&distance[a]).then(a.cmp(&b)));
+            front = order[..room].iter().map(|&a| front[a]).collect();
+        }
+        chosen.extend(front);
+    }
+    chosen
+}
+
+/// The pool's first fronts from the survivors of the latest `SAMPLE`
+/// points' fronts (see [`pareto_best_2d`]); `None` when they hold fewer
+/// than k points.
+fn filtered_fronts(
+    pool: &[usize],
+    k: usize,
+    point: impl Fn(usize) -> Point,
+) -> Option<Vec<Vec<Point>>> {
+    let latest = &pool[pool.len() - SAMPLE..];
+    let mut sample: Vec<Point> = latest.iter().map(|&i| point(i)).collect();
+    let sampled = first_fronts(&mut sample, k);
+    let mut count = 0;
+    let depth = 1 + sampled.iter().position(|f| {
+        count += f.len();
+        count >= k
+    })?;
+    let stairs = Stairs::new(&sampled[depth - 1]);
+    let mut survivors: Vec<Point> = (pool.iter())
+        .map(|&i| point(i))
+        .filter(|p| !stairs.dominate(p.0, p.1))
+        .collect();
+    let fronts = first_fronts(&mut survivors, depth);
+    (fronts.iter().map(Vec::len).sum::<usize>() >= k).then_some(fronts)
+}
+
+/// The first `cap` fronts of `points` (sorted here by (f1, f2, trial)),
+/// each in that order, by ENS-BS (Zhang, Tian, Cheng and Jin 2015): in
+/// that order no point follows one that dominates it, a point joins the
+/// first front none of whose members dominates it, and with two
+/// objectives only a front's last member can (it has the least f2 of
+/// those with f1 no larger), so the predicate is monotone in the front
+/// and binary-searched. A point that the last front's last member
+/// dominates is dropped.
+fn first_fronts(points: &mut [Point], cap: usize) -> Vec<Vec<Point>> {
+    points.sort_unstable_by(|a, b| {
+        (a.0.total_cmp(&b.0))
+            .then(a.1.total_cmp(&b.1))
+            .then(a.2.cmp(&b.2))
+    });
+    let dominates = |p: &Point, a: f64, b: f64| p.0 <= a && p.1 <= b && (p.0 < a || p.1 < b);
+    let mut fronts: Vec<Vec<Point>> = Vec::new();
+    for &(a, b, i) in points.iter() {
+        let beaten = |f: &Vec<Point>| f.last().is_some_and(|p| dominates(p, a, b));
+        if fronts.len() == cap && beaten(&fronts[cap - 1]) {
+            continue;
+        }
+        let front = fronts.partition_point(beaten);
+        if front == fronts.len() {
+            if front == cap {
+                continue;
+            }
+            fronts.push(Vec::new());
+        }
+        fronts[front].push((a, b, i));
+    }
+    fronts
+}
+
+/// One front in (f1, f2) order (f1 rising, f2 falling), to ask whether
+/// any member dominates a point: the member with the largest f1 no
+/// larger than the point's has the least f2 of those, so it alone need be
+/// asked. Found by binary search, after a look-up that settles most
+/// points at once: f1 is cut into cells, and `least[c]` is the least f2
+/// of the members in cells before c, all of whose f1 are smaller than
+/// that of any point in cell c (so f2 >= least[c] there is dominated),
+/// while every member with f1 no larger than such a point's lies in a
+/// cell up to c (so f2 < least[c + 1] is not).
+struct Stairs {
+    members: Vec<(f64, f64)>,
+    lo: f64,
+    scale: f64,
+    least: Vec<f64>,
+}
+
+impl Stairs {
+    fn new(front: &[Point]) -> Self {
+        let members: Vec<(f64, f64)> = front.iter().map(|p| (p.0, p.1)).collect();
+        let (lo, hi) = (members[0].0, members[members.len() - 1].0);
+        let cells = (16 * members.len()).min(4096);
+        let scale = cells as f64 / (hi - lo);
+        let mut s = Stairs {
+            members,
+            lo,
+            scale: if scale.is_finite() { scale } else { 0.0 },
+            least: vec![f64::INFINITY; cells + 2],
+        };
+        if s.scale > 0.0 {
+            let mut m = 0;
+            let mut least = f64::INFINITY;
+            for c in 0..=cells + 1 {
+                while m < s.members.len() && s.cell(s.members[m].0) < c {
+                    least = least.min(s.members[m].1);
+                    m += 1;
+                }
+                s.least[c] = least;
+            }
+        }
+        s
+    }
+
+    /// The cell of f1 (non-decreasing in f1; 0 below `lo`).
+    fn cell(&self, f1: f64) -> usize {
+        (((f1 - self.lo) * self.scale) as usize).min(self.least.len() - 2)
+    }
+
+    fn dominate(&self, a: f64, b: f64) -> bool {
+        if self.scale > 0.0 {
+            let c = self.cell(a);
+            if self.least[c] <= b {
+                return true;
+            }
+            if b < self.least[c + 1] {
+                return false;
+            }
+        }
+        let n = self.members.partition_point(|p| p.0 <= a);
+        n > 0 && {
+            let (p, q) = self.members[n - 1];
+            q <= b && (p < a || q < b)
+        }
+    }
+}
+
 /// NSGA-II's crowding distance in a front of at least two (infinite at
 /// the ends of each objective's order).
 fn crowding<'a>(front: &[usize], objectives: &dyn Fn(usize) -> &'a [f64]) -> Vec<f64> {
@@ -332,20 +544,28 @@ fn crowding<'a>(front: &[usize], objectives: &dyn Fn(usize) -> &'a [f64]) -> Vec
     distance
 }
 
+/// The most kernels g keeps in `dims` dimensions (see `MAX_BAD`): 2048 up
+/// to 8 dimensions, 546 in 30. Scott's bandwidth, n^(-1 / (D + 4)), shows
+/// how little more kernels sharpen a density in many dimensions: in 30,
+/// 2048 kernels rather than 546 narrow it by 4 %.
+fn max_bad(dims: usize) -> usize {
+    (MAX_BAD * 8 / dims.max(1)).clamp(64, MAX_BAD)
+}
+
 /// g's kernels (trial indices, in order) and weights: every bad trial
-/// with Optuna's ramp weight; past `MAX_BAD` of them, the latest
-/// `MAX_BAD / 2` as they are and, of the older ones, the newest of every
+/// with Optuna's ramp weight; past `max` (even) of them, the latest
+/// `max / 2` as they are and, of the older ones, the newest of every
 /// run of `stride` trials with its run's total weight (so g's mass is
 /// kept and the cost of a suggestion stays bounded).
-fn thin(bad: Vec<usize>) -> (Vec<usize>, Vec<f64>) {
+fn thin(bad: Vec<usize>, max: usize) -> (Vec<usize>, Vec<f64>) {
     let weights = ramp(bad.len());
-    if bad.len() <= MAX_BAD {
+    if bad.len() <= max {
         return (bad, weights);
     }
-    let old = bad.len() - MAX_BAD / 2;
-    let stride = old.div_ceil(MAX_BAD / 2);
+    let old = bad.len() - max / 2;
+    let stride = old.div_ceil(max / 2);
     let runs = (0..old.div_ceil(stride)).rev().map(|r| old - r * stride);
-    let mut kept: Vec<(usize, f64)> = Vec::with_capacity(MAX_BAD);
+    let mut kept: Vec<(usize, f64)> = Vec::with_capacity(max);
     for end in runs {
         let start = end.saturating_sub(stride);
         kept.push((bad[end - 1], weights[start..end].iter().sum()));
@@ -398,7 +618,12 @@ struct Parzen {
     len: usize,
     /// Kernel k's centre in dimension d is `centre[d * cap + k]`.
     centre: Vec<f64>,
-    /// Kernel k's log weight minus its Gaussian normalising terms.
+    /// In a Gaussian dimension d, 2 h_d c_kd (h_d = 1 / (2 sigma_d^2)),
+    /// at the same place: -h (x - c)^2 = -h x^2 + 2 h c x - h c^2, so that
+    /// the part that depends on both the kernel and x is one product.
+    slope: Vec<f64>,
+    /// Kernel k's log weight minus its Gaussian normalising terms and
+    /// minus h_d c_kd^2 in each Gaussian dimension.
     base: Vec<f64>,
     weight: Vec<f64>,
     /// The sum of the weights, the prior's included.
@@ -448,7 +673,7 @@ impl Parzen {
         };
         let kernels: Vec<Kernel> = dims.iter().map(kernel).collect();
         let prior_norm = |k: &Kernel| match *k {
-            Kernel::Gauss { .. } => LN_SQRT_TAU + log_inside(0.5, 1.0),
+            Kernel::Gauss { .. } => LN_SQRT_TAU + log_inside(0.5, 1.0, false),
             Kernel::Category { count, .. } => (count as f64).ln(),
         };
         let prior_base = PRIOR_WEIGHT.ln() - kernels.iter().map(prior_norm).sum::<f64>();
@@ -458,16 +683,41 @@ impl Parzen {
             cap,
             len: 0,
             centre: vec![0.0; cap * dims.len()],
+            slope: vec![0.0; cap * dims.len()],
             base: vec![0.0; cap],
             weight: vec![0.0; cap],
             total: PRIOR_WEIGHT,
             prior_base,
         };
+        // Centres and weights kernel by kernel; then, per Gaussian
+        // dimension, every kernel's normalising terms in one pass over
+        // that dimension's centres, a loop without branches or calls that
+        // vectorises. The terms are subtracted in the order of `push`.
         let mut x = Vec::with_capacity(dims.len());
-        for (&i, &w) in members.iter().zip(weights) {
+        for (k, (&i, &w)) in members.iter().zip(weights).enumerate() {
             x.clear();
             to_model(dims, &trials[i].x, &mut x);
-            p.push(&x, w);
+            for (d, v) in x.iter().enumerate() {
+                p.centre[d * cap + k] = *v;
+            }
+            p.base[k] = w.ln();
+            p.weight[k] = w;
+            p.total += w;
+            p.len += 1;
+        }
+        let len = p.len;
+        for (d, kernel) in p.kernels.iter().enumerate() {
+            if let Kernel::Gauss {
+                sigma,
+                half_precision,
+                ..
+            } = *kernel
+            {
+                let shape = Shape::of(sigma, half_precision);
+                let column = d * cap..d * cap + len;
+                let (centres, slopes) = (&p.centre[column.clone()], &mut p.slope[column]);
+                shape.fill(centres, &mut p.base[..len], slopes);
+            }
         }
         p
     }
@@ -482,8 +732,15 @@ impl Parzen {
         let mut base = w.ln();
         for (d, kernel) in self.kernels.iter().enumerate() {
             self.centre[d * self.cap + k] = x[d];
-            if let Kernel::Gauss { sigma, .. } = *kernel {
-                base -= LN_SQRT_TAU + sigma.ln() + log_inside(x[d], sigma);
+            if let Kernel::Gauss {
+                sigma,
+                half_precision,
+                ..
+            } = *kernel
+            {
+                let shape = Shape::of(sigma, half_precision);
+                base -= shape.constant(x[d], shape.near_only);
+                self.slope[d * self.cap + k] = 2.0 * half_precision * x[d];
             }
         }
         self.base[k] = base;
@@ -491,23 +748,47 @@ impl Parzen {
         self.total += w;
     }
 
-    /// log p(x); `scratch` holds at least `len` values.
+    /// log p(x); `scratch` holds at least `len` values. A kernel's log
+    /// term is `base` plus x_d times `slope` over the Gaussian dimensions
+    /// (one multiply-add each) plus the category terms, plus -h_d x_d^2
+    /// over the Gaussian dimensions, which all kernels share (`offset`) and
+    /// which is added once, to the largest term. Rounding of the expanded
+    /// square costs some 1e-16 h D, under 1e-11 for the smallest
+    /// bandwidth, nothing beside a log density's scale.
     fn log_pdf(&self, x: &[f64], scratch: &mut [f64]) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if has_avx2() {
+            // SAFETY: the processor has AVX2.
+            return unsafe { self.log_pdf_avx2(x, scratch) };
+        }
+        self.log_pdf_here(x, scratch)
+    }
+
+    /// [`Parzen::log_pdf_here`] compiled for AVX2 (see [`has_avx2`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn log_pdf_avx2(&self, x: &[f64], scratch: &mut [f64]) -> f64 {
+        self.log_pdf_here(x, scratch)
+    }
+
+    #[inline(always)]
+    fn log_pdf_here(&self, x: &[f64], scratch: &mut [f64]) -> f64 {
         let acc = &mut scratch[..self.len];
         acc.copy_from_slice(&self.base[..self.len]);
-        let mut prior = self.prior_base;
+        let (mut prior, mut offset) = (self.prior_base, 0.0);
         for (d, kernel) in self.kernels.iter().enumerate() {
-            let centres = &self.centre[d * self.cap..d * self.cap + self.len];
+            let column = d * self.cap..d * self.cap + self.len;
             let xd = x[d];
             match *kernel {
                 Kernel::Gauss { half_precision, .. } => {
-                    for (a, c) in acc.iter_mut().zip(centres) {
-                        *a -= half_precision * (xd - c) * (xd - c);
+                    for (a, s) in acc.iter_mut().zip(&self.slope[column]) {
+                        *a += xd * s;
                     }
+                    offset -= half_precision * xd * xd;
                     prior -= 0.5 * (xd - 0.5) * (xd - 0.5);
                 }
                 Kernel::Category { hit, miss, .. } => {
-                    for (a, c) in acc.iter_mut().zip(centres) {
+                    for (a, c) in acc.iter_mut().zip(&self.centre[column]) {
                         *a += if *c == xd { hit } else { miss };
                     }
                 }
@@ -515,7 +796,7 @@ impl Parzen {
         }
         // Four lanes each for the largest term and the sum of exponentials,
         // so that both loops vectorise.
-        let mut top = [prior; 4];
+        let mut top = [f64::NEG_INFINITY; 4];
         let mut chunks = acc.chunks_exact(4);
         for c in &mut chunks {
             for j in 0..4 {
@@ -523,15 +804,23 @@ impl Parzen {
             }
         }
         let rest = chunks.remainder().iter();
-        let max = rest.fold(top[0].max(top[1]).max(top[2].max(top[3])), |m, &a| m.max(a));
+        let largest = rest.fold(top[0].max(top[1]).max(top[2].max(top[3])), |m, &a| m.max(a));
+        let max = (largest + offset).max(prior);
+        // a + offset - max for each kernel's a, as one subtraction; the
+        // exponentials in place (a loop that vectorises at full width),
+        // then summed in four lanes.
+        let shift = max - offset;
+        for a in acc.iter_mut() {
+            *a = exp_neg(*a - shift);
+        }
         let mut sums = [0.0; 4];
         let mut chunks = acc.chunks_exact(4);
         for c in &mut chunks {
             for j in 0..4 {
-                sums[j] += exp_neg(c[j] - max);
+                sums[j] += c[j];
             }
         }
-        let rest: f64 = chunks.remainder().iter().map(|&a| exp_neg(a - max)).sum();
+        let rest: f64 = chunks.remainder().iter().sum();
         let sum = (sums[0] + sums[1]) + (sums[2] + sums[3]) + rest + exp_neg(prior - max);
         max + sum.ln() - self.total.ln()
     }
@@ -566,8 +855,9 @@ impl Parzen {
     }
 }
 
-/// A normal deviate conditioned on [0, 1], by rejection: mu is in [0, 1],
-/// so at least 38 % of draws are kept; after 64 misses, mu.
+/// A normal deviate conditioned on [0, 1], by rejection: mu is in [0, 1]
+/// and sigma <= 1, so at least 34 % of draws are kept; after 64 misses,
+/// mu.
 fn truncated_normal(mu: f64, sigma: f64, rng: &mut Rng) -> f64 {
     for _ in 0..64 {
         let v = mu + sigma * rng.normal();
@@ -578,34 +868,169 @@ fn truncated_normal(mu: f64, sigma: f64, rng: &mut Rng) -> f64 {
     mu
 }
 
-/// The log of the mass in [0, 1] of a normal of mean mu in [0, 1]
-/// (at least ln 0.38).
-fn log_inside(mu: f64, sigma: f64) -> f64 {
-    let outside = upper_tail(mu / sigma) + upper_tail((1.0 - mu) / sigma);
-    if outside > 1e-8 {
-        (-outside).ln_1p()
-    } else {
-        -outside // within outside^2 / 2
+/// What a Gaussian dimension's kernels share, for their constant terms.
+#[derive(Clone, Copy)]
+struct Shape {
+    /// ln sqrt(2 pi) + ln sigma.
+    norm: f64,
+    inverse: f64,
+    half_precision: f64,
+    near_only: bool,
+}
+
+impl Shape {
+    fn of(sigma: f64, half_precision: f64) -> Self {
+        Shape {
+            norm: LN_SQRT_TAU + sigma.ln(),
+            inverse: 1.0 / sigma,
+            half_precision,
+            near_only: far_tail_vanishes(sigma),
+        }
+    }
+
+    /// What a kernel centred at c subtracts from its log weight: its
+    /// normalising terms and h c^2 (see [`Parzen::slope`]). `near_only`
+    /// is the shape's, passed apart so that a loop can be specialised.
+    #[inline(always)]
+    fn constant(&self, c: f64, near_only: bool) -> f64 {
+        self.norm + log_inside(c, self.inverse, near_only) + self.half_precision * c * c
+    }
+
+    /// One dimension's kernels at `centres`: their constants subtracted
+    /// from `base`, their slopes 2 h c.
+    fn fill(&self, centres: &[f64], base: &mut [f64], slopes: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if has_avx2() {
+            // SAFETY: the processor has AVX2.
+            return unsafe { self.fill_avx2(centres, base, slopes) };
+        }
+        self.fill_here(centres, base, slopes)
+    }
+
+    /// [`Shape::fill_here`] compiled for AVX2 (see [`has_avx2`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn fill_avx2(&self, centres: &[f64], base: &mut [f64], slopes: &mut [f64]) {
+        self.fill_here(centres, base, slopes)
+    }
+
+    #[inline(always)]
+    fn fill_here(&self, centres: &[f64], base: &mut [f64], slopes: &mut [f64]) {
+        // Two loops, so that neither has a branch (plain `for` loops, which
+        // stay inside this function and so inside its AVX2 copy).
+        if self.near_only {
+            for (b, &c) in base.iter_mut().zip(centres) {
+                *b -= self.constant(c, true);
+            }
+        } else {
+            for (b, &c) in base.iter_mut().zip(centres) {
+                *b -= self.constant(c, false);
+            }
+        }
+        for (s, &c) in slopes.iter_mut().zip(centres) {
+            *s = 2.0 * self.half_precision * c;
+        }
     }
 }
 
-/// P(Z > t) for t >= 0 (Abramowitz and Stegun 7.1.26: absolute error
-/// under 1e-7, ample beside masses of at least 0.38); 0 beyond 8.5.
-fn upper_tail(t: f64) -> f64 {
-    if t > 8.5 {
-        return 0.0;
+/// Whether the two hot loops, the kernels' constants and the log density,
+/// run compiled for AVX2: four lanes instead of SSE2's two. Only AVX2 is
+/// enabled, not fused multiply-add, and every lane does the same IEEE
+/// operations in the same order as the portable code (the reductions run
+/// in four explicit lanes either way), so the results are the same bit for
+/// bit on every x86-64 processor (`simd_and_portable_loops_agree`).
+#[cfg(target_arch = "x86_64")]
+fn has_avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2")
+}
+
+/// The log of the mass in [0, 1] of a normal of mean mu in [0, 1] and
+/// sigma <= 1 (at least Phi(1) - 1/2 = 0.34), `inverse` being 1 / sigma.
+/// Without branches, so that the loop over a dimension's kernels in
+/// [`Parzen::new`] vectorises. When 0.5 / sigma is past `TAIL_CUT` the
+/// tail beyond the farther bound is 0 by [`upper_tail`]'s cut, whatever
+/// mu, so only the nearer one is computed ([`far_tail_vanishes`]): the
+/// same value at half the cost.
+#[inline(always)]
+fn log_inside(mu: f64, inverse: f64, near_only: bool) -> f64 {
+    let outside = if near_only {
+        upper_tail(mu.min(1.0 - mu) * inverse)
+    } else {
+        upper_tail(mu * inverse) + upper_tail((1.0 - mu) * inverse)
+    };
+    ln_mass(1.0 - outside)
+}
+
+/// Whether the tail beyond the farther of 0 and 1 is 0 for every mean in
+/// [0, 1] (see [`log_inside`]).
+fn far_tail_vanishes(sigma: f64) -> bool {
+    0.5 / sigma > TAIL_CUT
+}
+
+/// ln m for m in [1/3, 1], without branches: m = 2^e f with e = 0 or -1
+/// and f in [0.68, 1.42), and ln f = 2 atanh s with s = (f - 1) / (f + 1),
+/// |s| < 0.2, by its series to s^23 (absolute error under 1e-16; the
+/// error of [`upper_tail`], 1e-7, is far larger, and either is nothing
+/// beside a log density's scale).
+#[inline(always)]
+fn ln_mass(m: f64) -> f64 {
+    let low = m < std::f64::consts::FRAC_1_SQRT_2;
+    let f = if low { 2.0 * m } else { m };
+    let s = (f - 1.0) / (f + 1.0);
+    let s2 = s * s;
+    // 1 / (2j + 1) for j = 11 down to 0.
+    const ODD: [f64; 11] = [
+        1.0 / 21.0,
+        1.0 / 19.0,
+        1.0 / 17.0,
+        1.0 / 15.0,
+        1.0 / 13.0,
+        1.0 / 11.0,
+        1.0 / 9.0,
+        1.0 / 7.0,
+        1.0 / 5.0,
+        1.0 / 3.0,
+        1.0,
+    ];
+    let mut p = 1.0 / 23.0;
+    for c in ODD {
+        p = p * s2 + c;
     }
+    let ln_f = 2.0 * s * p;
+    if low {
+        ln_f - std::f64::consts::LN_2
+    } else {
+        ln_f
+    }
+}
+
+/// Where [`upper_tail`] is cut to 0: P(Z > 5.5) = 1.9e-8 is below the
+/// formula's own error, so a log mass changes by less than that.
+const TAIL_CUT: f64 = 5.5;
+
+/// P(Z > t) for t >= 0 (Abramowitz and Stegun 7.1.26: absolute error
+/// under 1.5e-7, ample beside masses of at least 0.34); 0 beyond
+/// `TAIL_CUT`. Both sides of the cut are computed and one is selected, so
+/// that loops over it vectorise.
+#[inline(always)]
+fn upper_tail(t: f64) -> f64 {
     let x = t * std::f64::consts::FRAC_1_SQRT_2;
     let s = 1.0 / (1.0 + 0.327_591_1 * x);
     let poly = 0.254_829_592
         + s * (-0.284_496_736 + s * (1.421_413_741 + s * (-1.453_152_027 + s * 1.061_405_429)));
-    0.5 * s * poly * exp_neg(-x * x)
+    let tail = 0.5 * s * poly * exp_neg(-x * x);
+    if t > TAIL_CUT {
+        0.0
+    } else {
+        tail
+    }
 }
 
 /// e^x for x <= 0 (e^-700 below -700), without branches so that loops
 /// over it vectorise: x = k ln 2 + r with |r| <= ln 2 / 2 (Cody and
 /// Waite), e^r by its Taylor series to r^11 in Horner form (relative
 /// error under 1e-14), 2^k written into the exponent's bits.
+#[inline(always)]
 fn exp_neg(x: f64) -> f64 {
     const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 x 2^52: adding it rounds
     const LN2_HI: f64 = 6.931_471_803_691_238e-1;
@@ -854,10 +1279,19 @@ mod tests {
         let w = ramp(27);
         assert_eq!([w[0], w[1], w[2], w[26]], [1.0 / 27.0, 1.0, 1.0, 1.0]);
         // Thinning keeps the latest half, the order and the total weight.
-        for n in [100, MAX_BAD + 1, 10_000] {
-            let (kept, weights) = thin((0..n).map(|i| 3 * i).collect());
-            let (total, half) = (ramp(n).iter().sum::<f64>(), MAX_BAD.min(n) / 2);
-            assert!(kept.len() <= MAX_BAD && kept.windows(2).all(|p| p[0] < p[1]));
+        assert_eq!(
+            [max_bad(4), max_bad(8), max_bad(30), max_bad(1000)],
+            [MAX_BAD, MAX_BAD, 546, 64]
+        );
+        for (n, max) in [
+            (100, MAX_BAD),
+            (MAX_BAD + 1, MAX_BAD),
+            (10_000, MAX_BAD),
+            (10_000, 546),
+        ] {
+            let (kept, weights) = thin((0..n).map(|i| 3 * i).collect(), max);
+            let (total, half) = (ramp(n).iter().sum::<f64>(), max.min(n) / 2);
+            assert!(kept.len() <= max && kept.windows(2).all(|p| p[0] < p[1]));
             assert!(kept[kept.len() - half..]
                 .iter()
                 .zip(n - half..)
@@ -902,6 +1336,84 @@ mod tests {
     }
 
     #[test]
+    fn the_two_objective_split_equals_the_archive_peeling() {
+        let mut rng = Rng::new(17);
+        for case in 0..400 {
+            let n = 1 + rng.below([10, 100, 6000][case % 3]);
+            // Coarse values (ties, duplicates, signed zeros) or fine ones;
+            // in some cases the latest trials are the worst, so that the
+            // sample's fronts filter little or fall short.
+            let coarse = case % 2 == 0;
+            let drift = if case % 5 == 4 { 1e-3 } else { 0.0 };
+            let value = |rng: &mut Rng| {
+                if coarse {
+                    let v = rng.below(7) as f64 - 3.0;
+                    if v == 0.0 && rng.uniform() < 0.5 {
+                        -0.0
+                    } else {
+                        v
+                    }
+                } else {
+                    rng.normal()
+                }
+            };
+            let values: Vec<Vec<f64>> = (0..n)
+                .map(|i| {
+                    let shift = drift * i as f64;
+                    vec![value(&mut rng) + shift, value(&mut rng) + shift]
+                })
+                .collect();
+            let objectives = |i: usize| values[i].as_slice();
+            let pool: Vec<usize> = (0..n).filter(|_| rng.uniform() < 0.9).collect();
+            for k in [0, 1, 2, 7, 25] {
+                let mut fast = pareto_best_2d(&pool, k, &objectives);
+                let mut reference = pareto_best(pool.clone(), k, &objectives);
+                fast.sort_unstable();
+                reference.sort_unstable();
+                assert_eq!(fast, reference, "case {case}, k {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn simd_and_portable_loops_agree() {
+        let history = mixed_history(3000, 4);
+        let space = mixed();
+        let usable: Vec<&Observed> = history.iter().collect();
+        let members: Vec<usize> = (0..usable.len()).step_by(3).collect();
+        let weights: Vec<f64> = (0..members.len()).map(|k| 0.5 + (k % 7) as f64).collect();
+        for b in [0.01, 0.1, 2.0] {
+            let p = Parzen::new(&space.dims, b, &usable, &members, &weights, 0);
+            // The constants as the portable loop computes them.
+            let mut base: Vec<f64> = weights.iter().map(|w| w.ln()).collect();
+            let mut slopes = vec![0.0; members.len()];
+            for (d, kernel) in p.kernels.iter().enumerate() {
+                if let Kernel::Gauss {
+                    sigma,
+                    half_precision,
+                    ..
+                } = *kernel
+                {
+                    let centres = &p.centre[d * p.cap..d * p.cap + p.len];
+                    Shape::of(sigma, half_precision).fill_here(centres, &mut base, &mut slopes);
+                    assert_eq!(slopes, p.slope[d * p.cap..d * p.cap + p.len]);
+                }
+            }
+            assert_eq!(base, p.base);
+            let (mut scratch, mut rng) = (vec![0.0; p.cap], Rng::new(2));
+            let mut x = vec![0.0; space.dims.len()];
+            for _ in 0..200 {
+                p.sample(&mut rng, &mut x);
+                let (fast, here) = (
+                    p.log_pdf(&x, &mut scratch),
+                    p.log_pdf_here(&x, &mut scratch),
+                );
+                assert_eq!(fast.to_bits(), here.to_bits());
+            }
+        }
+    }
+
+    #[test]
     fn the_fast_exponential_and_tail_match_the_library() {
         for k in 0..=70_000 {
             let x = -k as f64 / 100.0;
@@ -911,6 +1423,26 @@ mod tests {
         // P(Z > 1) and P(Z > 2.5).
         assert!((upper_tail(1.0) - 0.158_655_253_931_457).abs() < 1e-7);
         assert!((upper_tail(2.5) - 0.006_209_665_325_776).abs() < 1e-7);
+        assert_eq!(upper_tail(TAIL_CUT * 1.01), 0.0);
+        assert!(upper_tail(TAIL_CUT) < 5e-8);
+        for k in 0..=100_000 {
+            let m = 1.0 / 3.0 + (2.0 / 3.0) * k as f64 / 100_000.0;
+            assert!((ln_mass(m) - m.ln()).abs() <= 4e-16, "{m}");
+        }
+        // The truncation term against ln_1p of the same tails.
+        for sigma in [0.01, 0.08, 0.09, 0.3, 1.0] {
+            let inverse = 1.0 / sigma;
+            for k in 0..=1000 {
+                let mu = k as f64 / 1000.0;
+                let outside = upper_tail(mu * inverse) + upper_tail((1.0 - mu) * inverse);
+                let reference = (-outside).ln_1p();
+                let both = log_inside(mu, inverse, false);
+                assert!((both - reference).abs() <= 3e-16, "{mu} {sigma}");
+                if far_tail_vanishes(sigma) {
+                    assert_eq!(log_inside(mu, inverse, true), both, "{mu} {sigma}");
+                }
+            }
+        }
     }
 
     #[test]
