@@ -29,14 +29,26 @@
 //! once into a flat table; the parents are kept in an order in which no
 //! trial follows one that dominates it (feasible ones by their objectives
 //! lexicographically, then infeasible ones by violation, then failed
-//! ones), so each new generation is sorted and merged in; the fronts come
-//! from the efficient non-dominated sort with binary search (ENS-BS;
-//! Zhang, Tian, Cheng and Jin 2015), where, with at most two objectives,
-//! only a front's last member can dominate a later trial, so a trial
-//! costs O(log fronts) comparisons; and crowding distances are computed
-//! only for the front that is cut, and once at the end for the parents.
+//! ones; -0 read as +0, which domination does not tell apart), so each
+//! new generation is sorted and merged in; the fronts come from the
+//! efficient non-dominated sort with binary search (ENS-BS; Zhang, Tian,
+//! Cheng and Jin 2015), where, with at most two objectives, only a
+//! front's last member can dominate a later trial, so a trial costs
+//! O(log fronts) comparisons; and crowding distances are computed only
+//! for the front that is cut, and once at the end for the parents.
 //! The fronts are those of [`super::adaptive::fronts`], which the tests
 //! check.
+//!
+//! With at most two objectives, where the constant factors decide
+//! (10 000 trials of ZDT1 are 200 generations to replay at every call),
+//! each trial is also a [`Pair`], its class and two numbers, so that the
+//! domination test is one expression without branches, and a front is
+//! found by counting the fronts whose last member beats the trial; the
+//! order is compared by an integer prefix of its key before the full key,
+//! and a generation is sorted as packed integers, then put right by an
+//! insertion sort; the buffers live across generations. None of this
+//! changes a suggestion: the same fronts, the same order, the same
+//! parents (`measure_suggestion_cost` prints the cost).
 
 use super::adaptive::{Dim, Observed, Sampler, Space};
 use super::Rng;
@@ -107,10 +119,12 @@ impl Nsga2 {
         }
         let table = Table::new(history);
         // P_0 is the selection from generation 0 alone (it keeps all).
-        let mut parents: Vec<Member> = Vec::new();
+        let (mut parents, mut next) = (Vec::with_capacity(pop), Vec::with_capacity(pop));
+        let mut scratch = Scratch::default();
         for start in (0..=history.len() - pop).step_by(pop) {
-            let pool = table.merge(&parents, start..start + pop);
-            parents = table.select(&pool, pop);
+            table.merge(&parents, start..start + pop, &mut scratch);
+            table.select(pop, &mut scratch, &mut next);
+            std::mem::swap(&mut parents, &mut next);
         }
         table.crowd_parents(&mut parents);
         Some(parents)
@@ -257,12 +271,65 @@ fn latin_hypercube(space: &Space, offset: usize, n: usize, rng: &mut Rng) -> Vec
 /// The history as the replay reads it, flat and contiguous: per trial a
 /// class (0 feasible, 1 infeasible, 2 failed, or with a non-finite
 /// objective or violation), its violation and its `m` objectives (0 when
-/// failed).
+/// failed; -0 read as +0, so that the order of [`Table::precedes`], which
+/// tells them apart, agrees with domination, which does not), and with
+/// at most two objectives its [`Pair`].
 struct Table {
     class: Vec<u8>,
     violation: Vec<f64>,
     m: usize,
     values: Vec<f64>,
+    pairs: Vec<Pair>,
+    /// With at most two objectives, the class and the top 62 bits of the
+    /// first number's key (see [`Table::key`]): where two prefixes differ
+    /// they order the trials, in one integer comparison.
+    prefix: Vec<u64>,
+}
+
+/// The bits of x, in an order that is x's IEEE total order.
+fn ordered(x: f64) -> u64 {
+    let bits = x.to_bits();
+    if bits >> 63 == 1 {
+        !bits
+    } else {
+        bits | 1 << 63
+    }
+}
+
+/// The buffers of a replay, reused from generation to generation.
+#[derive(Default)]
+struct Scratch {
+    packed: Vec<u64>,
+    new: Vec<usize>,
+    pool: Vec<usize>,
+    ranks: Vec<usize>,
+    last: Vec<Pair>,
+    crowding: Vec<f64>,
+    kept: Vec<bool>,
+    start: Vec<usize>,
+    by_front: Vec<usize>,
+}
+
+/// A trial's class and two numbers, so that one test without branches
+/// is [`Table::beats`] for a trial that precedes another: a feasible
+/// trial's objectives (a missing second one 0), an infeasible one's
+/// violation and 0, a failed one's 0 and 0.
+#[derive(Debug, Clone, Copy)]
+struct Pair {
+    class: u8,
+    a: f64,
+    b: f64,
+}
+
+impl Pair {
+    /// Whether this trial, which precedes x, beats it: a better class, or
+    /// the same and (a, b) Pareto-better, which for an infeasible pair is
+    /// the smaller violation and for failed ones never holds.
+    #[inline(always)]
+    fn beats(&self, x: &Pair) -> bool {
+        let better = (self.a <= x.a) & (self.b <= x.b) & ((self.a < x.a) | (self.b < x.b));
+        (self.class < x.class) | ((self.class == x.class) & better)
+    }
 }
 
 impl Table {
@@ -280,22 +347,47 @@ impl Table {
             violation: Vec::with_capacity(n),
             m,
             values: Vec::with_capacity(n * m),
+            pairs: Vec::with_capacity(if m <= 2 { n } else { 0 }),
+            prefix: Vec::with_capacity(if m <= 2 { n } else { 0 }),
         };
         for o in history {
-            match &o.values {
+            let (class, violation) = match &o.values {
                 Some(v) if v.len() == m && finite(v) && o.violation.is_finite() => {
-                    t.class.push(u8::from(o.violation > 0.0));
-                    t.violation.push(o.violation.max(0.0));
-                    t.values.extend_from_slice(v);
+                    t.values.extend(v.iter().map(|x| x + 0.0));
+                    (u8::from(o.violation > 0.0), o.violation.max(0.0))
                 }
                 _ => {
-                    t.class.push(2);
-                    t.violation.push(0.0);
                     t.values.extend(std::iter::repeat_n(0.0, m));
+                    (2, 0.0)
                 }
+            };
+            t.class.push(class);
+            t.violation.push(violation);
+            if m <= 2 {
+                let v = &t.values[t.values.len() - m..];
+                let (a, b) = match class {
+                    0 => (
+                        v.first().copied().unwrap_or(0.0),
+                        v.get(1).copied().unwrap_or(0.0),
+                    ),
+                    1 => (violation, 0.0),
+                    _ => (0.0, 0.0),
+                };
+                t.pairs.push(Pair { class, a, b });
+                t.prefix.push(u64::from(class) << 62 | ordered(a) >> 2);
             }
         }
         t
+    }
+
+    /// With at most two objectives, the key whose order is that of
+    /// [`Table::precedes`]: the class, then the pair's numbers in IEEE
+    /// total order (a feasible trial's objectives, an infeasible one's
+    /// violation), then the trial.
+    #[inline]
+    fn key(&self, trial: usize) -> (u8, u64, u64, usize) {
+        let p = &self.pairs[trial];
+        (p.class, ordered(p.a), ordered(p.b), trial)
     }
 
     fn value(&self, trial: usize, j: usize) -> f64 {
@@ -306,7 +398,12 @@ impl Table {
     /// dominates it: feasible trials by their objectives
     /// lexicographically, then infeasible ones by violation, then failed
     /// ones; ties by trial.
+    #[inline]
     fn precedes(&self, a: usize, b: usize) -> Ordering {
+        if !self.pairs.is_empty() {
+            let by_prefix = self.prefix[a].cmp(&self.prefix[b]);
+            return by_prefix.then_with(|| self.key(a).cmp(&self.key(b)));
+        }
         let same_class = || match self.class[a] {
             0 => (0..self.m)
                 .map(|j| self.value(a, j).total_cmp(&self.value(b, j)))
@@ -320,24 +417,60 @@ impl Table {
     }
 
     /// The parents' trials (in the order of [`Table::precedes`]) and the
-    /// new generation's, merged in that order.
-    fn merge(&self, parents: &[Member], generation: std::ops::Range<usize>) -> Vec<usize> {
-        let mut new: Vec<usize> = generation.collect();
-        new.sort_unstable_by(|&a, &b| self.precedes(a, b));
-        let mut pool = Vec::with_capacity(parents.len() + new.len());
+    /// new generation's, merged in that order, into `s.pool`.
+    fn merge(&self, parents: &[Member], generation: std::ops::Range<usize>, s: &mut Scratch) {
+        self.sort_generation(generation, s);
+        let new = &s.new;
+        s.pool.clear();
         let (mut i, mut j) = (0, 0);
-        while i < parents.len() || j < new.len() {
-            if j == new.len()
-                || (i < parents.len() && self.precedes(parents[i].trial, new[j]).is_lt())
-            {
-                pool.push(parents[i].trial);
-                i += 1;
-            } else {
-                pool.push(new[j]);
-                j += 1;
+        while i < parents.len() && j < new.len() {
+            let (a, b) = (parents[i].trial, new[j]);
+            let first = self.precedes(a, b).is_lt();
+            s.pool.push(if first { a } else { b });
+            i += usize::from(first);
+            j += usize::from(!first);
+        }
+        for p in &parents[i..] {
+            s.pool.push(p.trial);
+        }
+        s.pool.extend_from_slice(&new[j..]);
+    }
+
+    /// The generation's trials in the order of [`Table::precedes`], into
+    /// `s.new`. With at most two objectives, by a sort of single integers
+    /// first: the class, the top bits of the first number's key and the
+    /// trial's place in the generation, packed in a u64, an order that the
+    /// full key's refines; an insertion sort by the full key then puts
+    /// right the few trials whose packed keys differ only in that place
+    /// (the others are in order already, so it takes linear time).
+    fn sort_generation(&self, generation: std::ops::Range<usize>, s: &mut Scratch) {
+        s.new.clear();
+        let start = generation.start;
+        let place_bits = usize::BITS - generation.len().leading_zeros();
+        if self.pairs.is_empty() || place_bits > 24 {
+            s.new.extend(generation);
+            s.new.sort_unstable_by(|&a, &b| self.precedes(a, b));
+            return;
+        }
+        s.packed.clear();
+        for t in generation {
+            let p = &self.pairs[t];
+            let top = ordered(p.a) >> (2 + place_bits);
+            let packed = (u64::from(p.class) << 62) | top << place_bits | (t - start) as u64;
+            s.packed.push(packed);
+        }
+        s.packed.sort_unstable();
+        let mask = (1u64 << place_bits) - 1;
+        for &packed in &s.packed {
+            s.new.push(start + (packed & mask) as usize);
+        }
+        for i in 1..s.new.len() {
+            let mut j = i;
+            while j > 0 && self.key(s.new[j]) < self.key(s.new[j - 1]) {
+                s.new.swap(j, j - 1);
+                j -= 1;
             }
         }
-        pool
     }
 
     /// Whether trial q, which precedes trial x, constrained-dominates it,
@@ -374,17 +507,47 @@ impl Table {
     /// crowding distances (ties to the earlier). Only that front's
     /// distances are needed here; the others' are left NaN, for
     /// [`Table::crowd_parents`] to fill in once at the end.
-    fn select(&self, pool: &[usize], keep: usize) -> Vec<Member> {
-        let ranks = self.rank(pool);
-        let (mut crowding, mut kept) = (vec![f64::NAN; pool.len()], vec![false; pool.len()]);
+    fn select(&self, keep: usize, s: &mut Scratch, out: &mut Vec<Member>) {
+        let Scratch {
+            pool,
+            ranks,
+            last,
+            crowding,
+            kept,
+            start,
+            by_front,
+            ..
+        } = s;
+        self.rank_into(pool, ranks, last);
+        crowding.clear();
+        crowding.resize(pool.len(), f64::NAN);
+        kept.clear();
+        kept.resize(pool.len(), false);
+        // The pool's positions front by front, each front in pool order
+        // (a counting sort by rank).
+        let fronts = ranks.iter().max().map_or(0, |r| r + 1);
+        start.clear();
+        start.resize(fronts + 1, 0);
+        ranks.iter().for_each(|&r| start[r + 1] += 1);
+        for k in 0..fronts {
+            start[k + 1] += start[k];
+        }
+        by_front.clear();
+        by_front.resize(pool.len(), 0);
+        for (i, &r) in ranks.iter().enumerate() {
+            by_front[start[r]] = i;
+            start[r] += 1;
+        }
+        // `start[k]` is now where front k ends.
         let mut room = keep;
-        for k in 0.. {
-            let mut front: Vec<usize> = (0..pool.len()).filter(|&i| ranks[i] == k).collect();
-            if room == 0 || front.is_empty() {
+        for k in 0..fronts {
+            let begin = if k == 0 { 0 } else { start[k - 1] };
+            let front = &mut by_front[begin..start[k]];
+            if room == 0 {
                 break;
             }
             if front.len() > room {
-                self.crowd(pool, &front, &mut crowding);
+                self.crowd(pool, front, crowding);
                 front.select_nth_unstable_by(room - 1, |&a, &b| {
                     crowding[b].total_cmp(&crowding[a]).then(a.cmp(&b))
                 });
@@ -393,14 +556,14 @@ impl Table {
             front[..take].iter().for_each(|&i| kept[i] = true);
             room -= take;
         }
-        (0..pool.len())
-            .filter(|&i| kept[i])
-            .map(|i| Member {
+        out.clear();
+        for i in (0..pool.len()).filter(|&i| kept[i]) {
+            out.push(Member {
                 trial: pool[i],
                 rank: ranks[i],
                 crowding: crowding[i],
-            })
-            .collect()
+            });
+        }
     }
 
     /// Fills in the crowding distances [`Table::select`] left NaN, front
@@ -429,10 +592,20 @@ impl Table {
     /// it is binary-searched. With at most two objectives only a front's
     /// last member can dominate a later trial, so it stands for the front.
     fn rank(&self, sorted: &[usize]) -> Vec<usize> {
+        let mut ranks = Vec::with_capacity(sorted.len());
+        self.rank_into(sorted, &mut ranks, &mut Vec::new());
+        ranks
+    }
+
+    /// [`Table::rank`] into `ranks`, with `last` as a buffer.
+    fn rank_into(&self, sorted: &[usize], ranks: &mut Vec<usize>, last: &mut Vec<Pair>) {
+        ranks.clear();
+        if self.m <= 2 {
+            return self.rank_pairs(sorted, ranks, last);
+        }
         let all = self.m > 2;
         let mut last: Vec<usize> = Vec::new(); // each front's last member
         let mut members: Vec<Vec<usize>> = Vec::new(); // all, when m > 2
-        let mut ranks = Vec::with_capacity(sorted.len());
         for &t in sorted {
             let beaten = |k: usize| {
                 if all {
@@ -462,7 +635,30 @@ impl Table {
             }
             ranks.push(lo);
         }
-        ranks
+    }
+
+    /// [`Table::rank`] with at most two objectives, without branches in
+    /// the test: each front is its last member's [`Pair`], and a trial's
+    /// front is the number of fronts whose last member beats it (the
+    /// predicate is monotone), counted when there are few fronts and
+    /// binary-searched when there are many.
+    fn rank_pairs(&self, sorted: &[usize], ranks: &mut Vec<usize>, last: &mut Vec<Pair>) {
+        last.clear();
+        for &t in sorted {
+            let x = self.pairs[t];
+            // With few fronts, counting those that beat the trial has no
+            // branch to mispredict; with many, binary search.
+            let front = if last.len() <= 16 {
+                last.iter().map(|q| usize::from(q.beats(&x))).sum()
+            } else {
+                last.partition_point(|q| q.beats(&x))
+            };
+            if front == last.len() {
+                last.push(x);
+            }
+            last[front] = x;
+            ranks.push(front);
+        }
     }
 
     /// Sets the crowding distances (Deb et al. 2002) of one front, given
@@ -656,8 +852,13 @@ mod tests {
             let m = 1 + case % 3;
             let points: Vec<Observed> = (0..1 + rng.below(60))
                 .map(|_| {
-                    // Coarse values, so that ties are common.
-                    let v: Vec<f64> = (0..m).map(|_| rng.below(6) as f64).collect();
+                    // Coarse values, so that ties are common, and zeros
+                    // of either sign.
+                    let mut coarse = |_| match rng.below(6) {
+                        0 if rng.uniform() < 0.5 => -0.0,
+                        k => k as f64,
+                    };
+                    let v: Vec<f64> = (0..m).map(&mut coarse).collect();
                     let violation = if rng.uniform() < 0.3 {
                         rng.below(3) as f64 + 1.0
                     } else {
