@@ -123,6 +123,10 @@ impl Nsga2 {
         let mut scratch = Scratch::default();
         for start in (0..=history.len() - pop).step_by(pop) {
             table.merge(&parents, start..start + pop, &mut scratch);
+            let Scratch {
+                pool, ranks, last, ..
+            } = &mut scratch;
+            table.rank_into(pool, ranks, last);
             table.select(pop, &mut scratch, &mut next);
             std::mem::swap(&mut parents, &mut next);
         }
@@ -272,18 +276,46 @@ fn latin_hypercube(space: &Space, offset: usize, n: usize, rng: &mut Rng) -> Vec
 /// class (0 feasible, 1 infeasible, 2 failed, or with a non-finite
 /// objective or violation), its violation and its `m` objectives (0 when
 /// failed; -0 read as +0, so that the order of [`Table::precedes`], which
-/// tells them apart, agrees with domination, which does not), and with
-/// at most two objectives its [`Pair`].
+/// tells them apart, agrees with domination, which does not). With at
+/// most two objectives, one [`Row`] a trial, in one allocation (a few
+/// large ones per call would each be handed back to the system and fault
+/// in again at the next, which measured a third of the table's cost);
+/// with more, a class, a violation and `m` objectives in three arrays.
 struct Table {
+    m: usize,
+    rows: Vec<Row>,
     class: Vec<u8>,
     violation: Vec<f64>,
-    m: usize,
     values: Vec<f64>,
-    pairs: Vec<Pair>,
-    /// With at most two objectives, the class and the top 62 bits of the
-    /// first number's key (see [`Table::key`]): where two prefixes differ
-    /// they order the trials, in one integer comparison.
-    prefix: Vec<u64>,
+}
+
+/// A trial with at most two objectives: its [`Pair`], its objectives (a
+/// missing second one 0) and the prefix of its key: the class and the
+/// top 62 bits of the first number's (see [`Table::key`]), which, where
+/// two prefixes differ, orders the trials in one integer comparison.
+#[derive(Debug, Clone, Copy)]
+struct Row {
+    pair: Pair,
+    objectives: [f64; 2],
+    prefix: u64,
+}
+
+/// The front a trial joins, given each front's last member: the number
+/// of them that beat it (they form a prefix). Most trials of a pool join
+/// one of its first fronts, so the first few are scanned, which the
+/// branch predictor follows well; past them, a binary search.
+#[inline]
+fn front_of(last: &[Pair], x: &Pair) -> usize {
+    const SCANNED: usize = 8;
+    for (f, q) in last.iter().take(SCANNED).enumerate() {
+        if !q.beats(x) {
+            return f;
+        }
+    }
+    if last.len() <= SCANNED {
+        return last.len();
+    }
+    SCANNED + last[SCANNED..].partition_point(|q| q.beats(x))
 }
 
 /// The bits of x, in an order that is x's IEEE total order.
@@ -306,8 +338,8 @@ struct Scratch {
     last: Vec<Pair>,
     crowding: Vec<f64>,
     kept: Vec<bool>,
-    start: Vec<usize>,
-    by_front: Vec<usize>,
+    counts: Vec<usize>,
+    cut: Vec<usize>,
 }
 
 /// A trial's class and two numbers, so that one test without branches
@@ -341,43 +373,68 @@ impl Table {
             .iter()
             .find_map(|o| o.values.as_ref().filter(|v| finite(v)))
             .map_or(0, Vec::len);
-        let n = history.len();
+        let (n, two) = (history.len(), m <= 2);
         let mut t = Table {
-            class: Vec::with_capacity(n),
-            violation: Vec::with_capacity(n),
             m,
-            values: Vec::with_capacity(n * m),
-            pairs: Vec::with_capacity(if m <= 2 { n } else { 0 }),
-            prefix: Vec::with_capacity(if m <= 2 { n } else { 0 }),
+            rows: Vec::with_capacity(if two { n } else { 0 }),
+            class: Vec::with_capacity(if two { 0 } else { n }),
+            violation: Vec::with_capacity(if two { 0 } else { n }),
+            values: Vec::with_capacity(if two { 0 } else { n * m }),
         };
         for o in history {
-            let (class, violation) = match &o.values {
-                Some(v) if v.len() == m && finite(v) && o.violation.is_finite() => {
-                    t.values.extend(v.iter().map(|x| x + 0.0));
-                    (u8::from(o.violation > 0.0), o.violation.max(0.0))
-                }
-                _ => {
-                    t.values.extend(std::iter::repeat_n(0.0, m));
-                    (2, 0.0)
-                }
+            let usable = match &o.values {
+                Some(v) if v.len() == m && finite(v) && o.violation.is_finite() => Some(v),
+                _ => None,
             };
-            t.class.push(class);
-            t.violation.push(violation);
-            if m <= 2 {
-                let v = &t.values[t.values.len() - m..];
+            let (class, violation) = match usable {
+                Some(_) => (u8::from(o.violation > 0.0), o.violation.max(0.0)),
+                None => (2, 0.0),
+            };
+            if two {
+                let mut objectives = [0.0; 2];
+                for (o, v) in objectives.iter_mut().zip(usable.into_iter().flatten()) {
+                    *o = v + 0.0;
+                }
                 let (a, b) = match class {
-                    0 => (
-                        v.first().copied().unwrap_or(0.0),
-                        v.get(1).copied().unwrap_or(0.0),
-                    ),
+                    0 => (objectives[0], objectives[1]),
                     1 => (violation, 0.0),
                     _ => (0.0, 0.0),
                 };
-                t.pairs.push(Pair { class, a, b });
-                t.prefix.push(u64::from(class) << 62 | ordered(a) >> 2);
+                t.rows.push(Row {
+                    pair: Pair { class, a, b },
+                    objectives,
+                    prefix: u64::from(class) << 62 | ordered(a) >> 2,
+                });
+            } else {
+                t.class.push(class);
+                t.violation.push(violation);
+                match usable {
+                    Some(v) => t.values.extend(v.iter().map(|x| x + 0.0)),
+                    None => t.values.extend(std::iter::repeat_n(0.0, m)),
+                }
             }
         }
         t
+    }
+
+    fn two(&self) -> bool {
+        !self.rows.is_empty()
+    }
+
+    fn class(&self, trial: usize) -> u8 {
+        if self.two() {
+            self.rows[trial].pair.class
+        } else {
+            self.class[trial]
+        }
+    }
+
+    fn pair(&self, trial: usize) -> Pair {
+        self.rows[trial].pair
+    }
+
+    fn prefix(&self, trial: usize) -> u64 {
+        self.rows[trial].prefix
     }
 
     /// With at most two objectives, the key whose order is that of
@@ -386,12 +443,16 @@ impl Table {
     /// violation), then the trial.
     #[inline]
     fn key(&self, trial: usize) -> (u8, u64, u64, usize) {
-        let p = &self.pairs[trial];
+        let p = &self.rows[trial].pair;
         (p.class, ordered(p.a), ordered(p.b), trial)
     }
 
     fn value(&self, trial: usize, j: usize) -> f64 {
-        self.values[trial * self.m + j]
+        if self.two() {
+            self.rows[trial].objectives[j]
+        } else {
+            self.values[trial * self.m + j]
+        }
     }
 
     /// A total order in which no trial comes after one that constrained-
@@ -400,8 +461,8 @@ impl Table {
     /// ones; ties by trial.
     #[inline]
     fn precedes(&self, a: usize, b: usize) -> Ordering {
-        if !self.pairs.is_empty() {
-            let by_prefix = self.prefix[a].cmp(&self.prefix[b]);
+        if self.two() {
+            let by_prefix = self.prefix(a).cmp(&self.prefix(b));
             return by_prefix.then_with(|| self.key(a).cmp(&self.key(b)));
         }
         let same_class = || match self.class[a] {
@@ -423,9 +484,15 @@ impl Table {
         let new = &s.new;
         s.pool.clear();
         let (mut i, mut j) = (0, 0);
+        // Either side is taken by a comparison, not a branch.
         while i < parents.len() && j < new.len() {
             let (a, b) = (parents[i].trial, new[j]);
-            let first = self.precedes(a, b).is_lt();
+            let first = if self.two() {
+                let (pa, pb) = (self.prefix(a), self.prefix(b));
+                pa < pb || (pa == pb && self.key(a) < self.key(b))
+            } else {
+                self.precedes(a, b).is_lt()
+            };
             s.pool.push(if first { a } else { b });
             i += usize::from(first);
             j += usize::from(!first);
@@ -438,25 +505,24 @@ impl Table {
 
     /// The generation's trials in the order of [`Table::precedes`], into
     /// `s.new`. With at most two objectives, by a sort of single integers
-    /// first: the class, the top bits of the first number's key and the
-    /// trial's place in the generation, packed in a u64, an order that the
-    /// full key's refines; an insertion sort by the full key then puts
-    /// right the few trials whose packed keys differ only in that place
-    /// (the others are in order already, so it takes linear time).
+    /// first: the prefix with its low bits replaced by the trial's place in
+    /// the generation, an order that the full key's refines; an insertion
+    /// sort by the full key then puts right the few trials whose packed
+    /// keys differ only in that place (the others are in order already, so
+    /// it takes linear time).
     fn sort_generation(&self, generation: std::ops::Range<usize>, s: &mut Scratch) {
         s.new.clear();
         let start = generation.start;
         let place_bits = usize::BITS - generation.len().leading_zeros();
-        if self.pairs.is_empty() || place_bits > 24 {
+        if !self.two() || place_bits > 24 {
             s.new.extend(generation);
             s.new.sort_unstable_by(|&a, &b| self.precedes(a, b));
             return;
         }
         s.packed.clear();
         for t in generation {
-            let p = &self.pairs[t];
-            let top = ordered(p.a) >> (2 + place_bits);
-            let packed = (u64::from(p.class) << 62) | top << place_bits | (t - start) as u64;
+            // The prefix's low bits give way to the place.
+            let packed = (self.prefix(t) >> place_bits) << place_bits | (t - start) as u64;
             s.packed.push(packed);
         }
         s.packed.sort_unstable();
@@ -464,10 +530,16 @@ impl Table {
         for &packed in &s.packed {
             s.new.push(start + (packed & mask) as usize);
         }
+        // Only trials whose packed keys agree but for the place can be out
+        // of order, and they are adjacent.
         for i in 1..s.new.len() {
             let mut j = i;
-            while j > 0 && self.key(s.new[j]) < self.key(s.new[j - 1]) {
+            while j > 0
+                && s.packed[j] >> place_bits == s.packed[j - 1] >> place_bits
+                && self.key(s.new[j]) < self.key(s.new[j - 1])
+            {
                 s.new.swap(j, j - 1);
+                s.packed.swap(j, j - 1);
                 j -= 1;
             }
         }
@@ -501,68 +573,58 @@ impl Table {
         }
     }
 
-    /// The best `keep` of `pool` (trial indices in the order of
-    /// [`Table::precedes`]), in that order: whole fronts while they fit,
-    /// then the members of the front that does not with the largest
-    /// crowding distances (ties to the earlier). Only that front's
-    /// distances are needed here; the others' are left NaN, for
-    /// [`Table::crowd_parents`] to fill in once at the end.
+    /// Into `out`, the best `keep` of `s.pool` (trial indices in the order
+    /// of [`Table::precedes`], their fronts in `s.ranks`), in that order:
+    /// whole fronts while they fit, then the members of the front that
+    /// does not with the largest crowding distances (ties to the earlier).
+    /// Only that front's distances are needed here; the others' are left
+    /// NaN, for [`Table::crowd_parents`] to fill in once at the end.
     fn select(&self, keep: usize, s: &mut Scratch, out: &mut Vec<Member>) {
         let Scratch {
             pool,
             ranks,
-            last,
             crowding,
             kept,
-            start,
-            by_front,
+            counts,
+            cut,
             ..
         } = s;
-        self.rank_into(pool, ranks, last);
+        let fronts = ranks.iter().max().map_or(0, |r| r + 1);
+        counts.clear();
+        counts.resize(fronts, 0);
+        ranks.iter().for_each(|&r| counts[r] += 1);
+        // Whole fronts while they fit; `cut` is the first that does not.
+        let (mut taken, mut cut_front) = (0, fronts);
+        for (k, &size) in counts.iter().enumerate() {
+            if taken + size > keep {
+                cut_front = k;
+                break;
+            }
+            taken += size;
+        }
         crowding.clear();
         crowding.resize(pool.len(), f64::NAN);
         kept.clear();
         kept.resize(pool.len(), false);
-        // The pool's positions front by front, each front in pool order
-        // (a counting sort by rank).
-        let fronts = ranks.iter().max().map_or(0, |r| r + 1);
-        start.clear();
-        start.resize(fronts + 1, 0);
-        ranks.iter().for_each(|&r| start[r + 1] += 1);
-        for k in 0..fronts {
-            start[k + 1] += start[k];
-        }
-        by_front.clear();
-        by_front.resize(pool.len(), 0);
-        for (i, &r) in ranks.iter().enumerate() {
-            by_front[start[r]] = i;
-            start[r] += 1;
-        }
-        // `start[k]` is now where front k ends.
-        let mut room = keep;
-        for k in 0..fronts {
-            let begin = if k == 0 { 0 } else { start[k - 1] };
-            let front = &mut by_front[begin..start[k]];
-            if room == 0 {
-                break;
-            }
-            if front.len() > room {
-                self.crowd(pool, front, crowding);
-                front.select_nth_unstable_by(room - 1, |&a, &b| {
-                    crowding[b].total_cmp(&crowding[a]).then(a.cmp(&b))
-                });
-            }
-            let take = front.len().min(room);
-            front[..take].iter().for_each(|&i| kept[i] = true);
-            room -= take;
+        let room = keep - taken;
+        if cut_front < fronts && room > 0 {
+            cut.clear();
+            cut.extend((0..pool.len()).filter(|&i| ranks[i] == cut_front));
+            self.crowd(pool, cut, crowding);
+            cut.select_nth_unstable_by(room - 1, |&a, &b| {
+                crowding[b].total_cmp(&crowding[a]).then(a.cmp(&b))
+            });
+            cut[..room].iter().for_each(|&i| kept[i] = true);
         }
         out.clear();
-        for i in (0..pool.len()).filter(|&i| kept[i]) {
-            out.push(Member {
-                trial: pool[i],
-                rank: ranks[i],
-                crowding: crowding[i],
-            });
+        for (i, &rank) in ranks.iter().enumerate() {
+            if rank < cut_front || kept[i] {
+                out.push(Member {
+                    trial: pool[i],
+                    rank,
+                    crowding: crowding[i],
+                });
+            }
         }
     }
 
@@ -640,19 +702,12 @@ impl Table {
     /// [`Table::rank`] with at most two objectives, without branches in
     /// the test: each front is its last member's [`Pair`], and a trial's
     /// front is the number of fronts whose last member beats it (the
-    /// predicate is monotone), counted when there are few fronts and
-    /// binary-searched when there are many.
+    /// predicate is monotone; [`front_of`]).
     fn rank_pairs(&self, sorted: &[usize], ranks: &mut Vec<usize>, last: &mut Vec<Pair>) {
         last.clear();
         for &t in sorted {
-            let x = self.pairs[t];
-            // With few fronts, counting those that beat the trial has no
-            // branch to mispredict; with many, binary search.
-            let front = if last.len() <= 16 {
-                last.iter().map(|q| usize::from(q.beats(&x))).sum()
-            } else {
-                last.partition_point(|q| q.beats(&x))
-            };
+            let x = self.pair(t);
+            let front = front_of(last, &x);
             if front == last.len() {
                 last.push(x);
             }
@@ -672,7 +727,7 @@ impl Table {
     fn crowd(&self, pool: &[usize], front: &[usize], distance: &mut [f64]) {
         let k = front.len();
         front.iter().for_each(|&i| distance[i] = 0.0);
-        if k == 0 || self.class[pool[front[0]]] == 2 {
+        if k == 0 || self.class(pool[front[0]]) == 2 {
             return;
         }
         let mut idx = front.to_vec();
@@ -681,7 +736,11 @@ impl Table {
             if j > 0 {
                 idx.reverse();
             }
-            idx.sort_unstable_by(|&a, &b| v(a).total_cmp(&v(b)));
+            // Mostly in order already (see above); the sort would leave
+            // such a slice as it is, so it is skipped.
+            if !idx.windows(2).all(|w| v(w[0]).total_cmp(&v(w[1])).is_le()) {
+                idx.sort_unstable_by(|&a, &b| v(a).total_cmp(&v(b)));
+            }
             let (first, last) = (idx[0], idx[k - 1]);
             distance[first] = f64::INFINITY;
             distance[last] = f64::INFINITY;
