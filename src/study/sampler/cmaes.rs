@@ -61,10 +61,26 @@
 //! ceil(0.7 lambda)-th member rank equal (flat fitness), or the numbers stop
 //! being finite. Lambda is then multiplied by `ipop_factor` (up to
 //! `MAX_LAMBDA`) and the mean drawn uniformly in the cube.
+//!
+//! Cost. Every call replays every generation of the history (some 300 to
+//! 400 at 10 000 trials of Hartmann-6), so each is kept cheap. B, D and
+//! C^(-1/2) are recomputed lazily, as in Hansen's purecma: only once more
+//! than 0.5 / (d (c_1 + c_mu)) generations have passed since the last
+//! decomposition ([`lazy_gap`]: every second generation at lambda = 9 in
+//! 6 dimensions, every one from lambda = 18); in between, the Mahalanobis
+//! clip, p_sigma and the stop tests (the condition number among them) use
+//! the last ones, as purecma's do, and the state a call ends with is
+//! decomposed afresh for sampling. The decomposition is a Householder
+//! reduction and implicit QR without allocations ([`symmetric_eigen`]).
+//! Samples are m + sigma a C^(1/2) z with the symmetric root
+//! C^(1/2) = B D B^T: the same distribution as the tutorial's B D z, but
+//! independent of the order and signs of the eigenvectors a solver
+//! returns. A generation finds its mu best and its flat-fitness member by
+//! selection, sorting only the mu best.
 
 use super::adaptive::{Dim, Observed, Sampler, Space};
 use super::Rng;
-use nalgebra::{DMatrix, SymmetricEigen};
+use nalgebra::DMatrix;
 
 /// CMA-ES with IPOP restarts; see the module documentation.
 #[derive(Debug, Clone, PartialEq)]
@@ -216,10 +232,19 @@ impl<'a> Model<'a> {
     /// The unit coordinates of a stored point (`None` if it has none).
     fn unit(&self, x: &[f64], out: &mut [f64]) -> bool {
         for (o, (i, dim, _)) in out.iter_mut().zip(&self.dims) {
-            match x.get(*i).map(|v| dim.to_unit(*v)) {
-                Some(u) if u.is_finite() => *o = u,
-                _ => return false,
+            let u = match (x.get(*i), *dim) {
+                // Dim::to_unit written out for the common case, as every
+                // selected member's every coordinate comes here.
+                (Some(&v), &Dim::Float { lo, hi, log: false }) if hi > lo => {
+                    ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
+                }
+                (Some(v), _) => dim.to_unit(*v),
+                (None, _) => f64::NAN,
+            };
+            if !u.is_finite() {
+                return false;
             }
+            *o = u;
         }
         true
     }
@@ -247,10 +272,19 @@ struct State {
     b: DMatrix<f64>,
     diag_d: Vec<f64>,
     inv_sqrt_c: DMatrix<f64>,
+    /// C^(1/2) = B D B^T, which samples are drawn through (set by
+    /// [`State::refresh`]).
+    sqrt_c: DMatrix<f64>,
     p_c: Vec<f64>,
     p_sigma: Vec<f64>,
     /// The integer margin factors a_i (1 for floats).
     a: Vec<f64>,
+    /// A buffer for [`symmetric_eigen`].
+    work: Vec<f64>,
+    /// Generations since B, D and C^(-1/2) were last computed, and how
+    /// many may pass before they are again (see [`lazy_gap`]).
+    stale: usize,
+    gap: f64,
     /// Generations since the last restart, the restarts so far.
     generation: usize,
     restarts: usize,
@@ -273,9 +307,13 @@ impl State {
             b: DMatrix::identity(d, d),
             diag_d: vec![1.0; d],
             inv_sqrt_c: DMatrix::identity(d, d),
+            sqrt_c: DMatrix::identity(d, d),
             p_c: vec![0.0; d],
             p_sigma: vec![0.0; d],
             a: vec![1.0; d],
+            work: Vec::new(),
+            stale: 0,
+            gap: lazy_gap(d, lambda),
             generation: 0,
             restarts: 0,
             replayed: 0,
@@ -304,9 +342,16 @@ impl State {
         ws.keys.clear();
         ws.keys
             .extend(ws.ranks.iter().enumerate().map(|(k, r)| sort_key(r, k)));
-        ws.keys.sort_unstable();
         let mu = self.p.mu;
         let flat_at = ((0.7 * lambda as f64).ceil() as usize).clamp(mu, lambda) - 1;
+        // Only the mu best in order and the flat_at-th are needed: two
+        // selections and a sort of the mu best (the keys are distinct, so
+        // these are the entries a full sort would put there).
+        ws.keys.select_nth_unstable(flat_at);
+        if mu > 0 && mu - 1 < flat_at {
+            ws.keys[..flat_at].select_nth_unstable(mu - 1);
+        }
+        ws.keys[..mu].sort_unstable();
         ws.order.clear();
         ws.order
             .extend(ws.keys[..mu].iter().map(|key| *key as u32 as usize));
@@ -427,30 +472,66 @@ impl State {
         self.sigma *= ((cs / p.d_sigma) * (ps_norm / p.chi_n - 1.0))
             .min(1.0)
             .exp();
-        self.decompose();
-    }
-
-    /// B, D and C^(-1/2) from C; a stop when C is degenerate.
-    fn decompose(&mut self) {
-        let d = self.m.len();
         if !self.c.iter().all(|v| v.is_finite()) {
             self.stop = true;
             return;
         }
-        let Some(eig) = SymmetricEigen::try_new(self.c.clone(), f64::EPSILON, 1000 + 100 * d)
-        else {
+        self.stale += 1;
+        if self.stale as f64 > self.gap {
+            self.decompose();
+        }
+    }
+
+    /// B, D and C^(-1/2) of the current C if they are older (sampling
+    /// draws from C itself).
+    fn refresh(&mut self) {
+        if self.stale > 0 {
+            self.decompose();
+        }
+        let d = self.m.len();
+        let root = self.sqrt_c.as_mut_slice();
+        root.fill(0.0);
+        for (col, dk) in self.b.as_slice().chunks_exact(d).zip(&self.diag_d) {
+            for (row, ci) in root.chunks_exact_mut(d).zip(col) {
+                let s = ci * dk;
+                row.iter_mut().zip(col).for_each(|(r, cl)| *r += s * cl);
+            }
+        }
+    }
+
+    /// B, D and C^(-1/2) from C ([`symmetric_eigen`]); a stop when C is
+    /// degenerate.
+    fn decompose(&mut self) {
+        let d = self.m.len();
+        self.stale = 0;
+        if !self.c.iter().all(|v| v.is_finite()) {
             self.stop = true;
             return;
-        };
-        let lo = eig.eigenvalues.min();
-        let hi = eig.eigenvalues.max();
+        }
+        let mut eigenvalues = std::mem::take(&mut self.diag_d);
+        let mut work = std::mem::take(&mut self.work);
+        work.resize(d * (d + 3), 0.0);
+        let settled = symmetric_eigen(
+            self.c.as_slice(),
+            self.b.as_mut_slice(),
+            &mut eigenvalues,
+            &mut work,
+        );
+        self.work = work;
+        if !settled {
+            self.diag_d = eigenvalues;
+            self.stop = true;
+            return;
+        }
+        let lo = eigenvalues.iter().fold(f64::INFINITY, |a, &e| a.min(e));
+        let hi = eigenvalues.iter().fold(f64::NEG_INFINITY, |a, &e| a.max(e));
+        self.diag_d = eigenvalues;
         if lo.is_nan() || lo <= 0.0 || hi / lo > MAX_CONDITION {
             self.stop = true;
             return;
         }
-        self.b = eig.eigenvectors;
-        for (dk, e) in self.diag_d.iter_mut().zip(eig.eigenvalues.iter()) {
-            *dk = e.sqrt();
+        for dk in self.diag_d.iter_mut() {
+            *dk = dk.sqrt();
         }
         // C^(-1/2) = B D^(-1) B^T, a sum over the eigenvectors (columns).
         let inv = self.inv_sqrt_c.as_mut_slice();
@@ -503,12 +584,12 @@ impl State {
     fn draw(&self, rng: &mut Rng, z: &mut [f64], u: &mut [f64]) {
         let d = self.m.len();
         for _ in 0..=RESAMPLE_TRIES {
-            for (zk, dk) in z.iter_mut().zip(&self.diag_d) {
-                *zk = dk * rng.normal();
+            for zk in z.iter_mut() {
+                *zk = rng.normal();
             }
             u.fill(0.0);
-            for (col, zk) in self.b.as_slice().chunks_exact(d).zip(z.iter()) {
-                u.iter_mut().zip(col).for_each(|(ui, bi)| *ui += bi * zk);
+            for (col, zk) in self.sqrt_c.as_slice().chunks_exact(d).zip(z.iter()) {
+                u.iter_mut().zip(col).for_each(|(ui, ci)| *ui += ci * zk);
             }
             for ((ui, mi), ai) in u.iter_mut().zip(&self.m).zip(&self.a) {
                 *ui = mi + self.sigma * ai * *ui;
@@ -530,6 +611,165 @@ fn mahalanobis(inv_sqrt_c: &DMatrix<f64>, y: &[f64], z: &mut [f64]) -> f64 {
         sq += *zi * *zi;
     }
     sq.sqrt()
+}
+
+/// How many generations B, D and C^(-1/2) may lag behind C: more than
+/// 0.5 / (d (c_1 + c_mu)) generations pass between two decompositions, the
+/// gap of Hansen's purecma (`lazy_gap_evals` = 0.5 d lambda / ((c_1 +
+/// c_mu) d^2) evaluations), chosen there so that the decomposition costs
+/// no more than the rest of an update; as C moves by at most c_1 + c_mu a
+/// generation, it stays close to the C the decomposition is of.
+fn lazy_gap(d: usize, lambda: usize) -> f64 {
+    let p = Params::new(d, lambda);
+    0.5 / (d.max(1) as f64 * (p.c_1 + p.c_mu))
+}
+
+/// The eigendecomposition of the symmetric d x d matrix `c` (column-major,
+/// d = `eigenvalues.len()`): `q` ends with the eigenvectors as columns,
+/// `eigenvalues` with the eigenvalues in the same order; `work` is a
+/// buffer of d (d + 3). The textbook method (Golub and Van Loan, "Matrix
+/// Computations", 4th ed., secs. 8.3.1 and 8.3.3): a Householder
+/// reduction to tridiagonal form, accumulated in `q`, then implicit
+/// symmetric QR steps with the Wilkinson shift, each a chase of Givens
+/// rotations down the tridiagonal (kept as its diagonal and subdiagonal),
+/// until every subdiagonal entry is below eps times its two diagonal
+/// neighbours. nalgebra's `SymmetricEigen` does the same, with
+/// allocations at every call (the tests compare the two). False if the
+/// iterations do not settle.
+fn symmetric_eigen(c: &[f64], q: &mut [f64], eigenvalues: &mut [f64], work: &mut [f64]) -> bool {
+    let n = eigenvalues.len();
+    let (t, rest) = work.split_at_mut(n * n);
+    let (v, rest) = rest.split_at_mut(n);
+    let (w, sub) = rest.split_at_mut(n);
+    // Column-major: entry (i, j) at j * n + i; t stays symmetric.
+    t.copy_from_slice(c);
+    q.fill(0.0);
+    (0..n).for_each(|i| q[i * n + i] = 1.0);
+    // Householder: zero column k below its subdiagonal with H = I - beta v
+    // v^T on rows and columns k + 1.., where v = x - alpha e_1 and
+    // alpha = -sign(x_1) |x|, x being that part of the column.
+    for k in 0..n.saturating_sub(2) {
+        let (lo, column) = (k + 1, &t[k * n..k * n + n]);
+        let tail = column[k + 2..].iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        if tail == 0.0 {
+            continue;
+        }
+        let norm = column[lo..].iter().map(|x| x * x).sum::<f64>().sqrt();
+        let x0 = column[lo];
+        let alpha = if x0 < 0.0 { norm } else { -norm };
+        v[lo..].copy_from_slice(&column[lo..]);
+        v[lo] = x0 - alpha;
+        let beta = 2.0 / v[lo..].iter().map(|x| x * x).sum::<f64>();
+        // p = beta T v, w = p - (beta / 2) (v^T p) v, T <- T - v w^T - w v^T.
+        w[lo..].fill(0.0);
+        for j in lo..n {
+            let vj = beta * v[j];
+            let column = &t[j * n + lo..j * n + n];
+            w[lo..]
+                .iter_mut()
+                .zip(column)
+                .for_each(|(wi, tij)| *wi += tij * vj);
+        }
+        let half = 0.5
+            * beta
+            * v[lo..]
+                .iter()
+                .zip(&w[lo..])
+                .map(|(a, b)| a * b)
+                .sum::<f64>();
+        for i in lo..n {
+            w[i] -= half * v[i];
+        }
+        for j in lo..n {
+            let (vj, wj) = (v[j], w[j]);
+            let column = &mut t[j * n + lo..j * n + n];
+            for ((tij, vi), wi) in column.iter_mut().zip(&v[lo..]).zip(&w[lo..]) {
+                *tij -= vi * wj + wi * vj;
+            }
+        }
+        t[k * n + lo] = alpha;
+        t[lo * n + k] = alpha;
+        for i in k + 2..n {
+            t[k * n + i] = 0.0;
+            t[i * n + k] = 0.0;
+        }
+        // q <- q H, a column at a time: q_r. -= beta (q_r. . v) v^T.
+        w.fill(0.0);
+        for j in lo..n {
+            let vj = v[j];
+            w.iter_mut()
+                .zip(&q[j * n..j * n + n])
+                .for_each(|(s, qrj)| *s += qrj * vj);
+        }
+        for j in lo..n {
+            let bvj = beta * v[j];
+            q[j * n..j * n + n]
+                .iter_mut()
+                .zip(w.iter())
+                .for_each(|(qrj, s)| *qrj -= s * bvj);
+        }
+    }
+    // The tridiagonal: the diagonal in `eigenvalues`, the subdiagonal in
+    // `sub` (sub[i] is entry (i + 1, i)).
+    let diag = eigenvalues;
+    for i in 0..n {
+        diag[i] = t[i * n + i];
+        if i + 1 < n {
+            sub[i] = t[i * n + i + 1];
+        }
+    }
+    let small = |diag: &[f64], sub: &[f64], i: usize| {
+        sub[i].abs() <= f64::EPSILON * (diag[i].abs() + diag[i + 1].abs())
+    };
+    let (mut m, mut steps) = (n.saturating_sub(1), 0);
+    while m > 0 {
+        if small(diag, sub, m - 1) {
+            sub[m - 1] = 0.0;
+            m -= 1;
+            continue;
+        }
+        steps += 1;
+        if steps > 30 * n {
+            return false;
+        }
+        let mut l = m - 1;
+        while l > 0 && !small(diag, sub, l - 1) {
+            l -= 1;
+        }
+        // The Wilkinson shift: the eigenvalue of the trailing 2 x 2 block
+        // nearer its last diagonal entry.
+        let delta = 0.5 * (diag[m - 1] - diag[m]);
+        let e2 = sub[m - 1] * sub[m - 1];
+        let root = (delta * delta + e2).sqrt();
+        let mu = diag[m] - e2 / (delta + if delta < 0.0 { -root } else { root });
+        // The chase: the rotation G of rows and columns k, k + 1 with
+        // G^T (x, z) = (r, 0), x and z being entries (k, k - 1) and
+        // (k + 1, k - 1), the latter the bulge (at k = l, the shifted
+        // first column), so that G^T T G moves the bulge to (k + 2, k).
+        let (mut x, mut z) = (diag[l] - mu, sub[l]);
+        for k in l..m {
+            // (No overflow: C's entries are far below 1e150.)
+            let r = (x * x + z * z).sqrt();
+            let (cos, sin) = if r == 0.0 { (1.0, 0.0) } else { (x / r, z / r) };
+            if k > l {
+                sub[k - 1] = r;
+            }
+            let (p, e, s) = (diag[k], sub[k], diag[k + 1]);
+            diag[k] = cos * cos * p + 2.0 * cos * sin * e + sin * sin * s;
+            diag[k + 1] = sin * sin * p - 2.0 * cos * sin * e + cos * cos * s;
+            sub[k] = cos * sin * (s - p) + (cos * cos - sin * sin) * e;
+            if k + 1 < m {
+                z = sin * sub[k + 1];
+                sub[k + 1] *= cos;
+                x = sub[k];
+            }
+            let (qk, qk1) = q[k * n..k * n + 2 * n].split_at_mut(n);
+            for (a, b) in qk.iter_mut().zip(qk1.iter_mut()) {
+                (*a, *b) = (cos * *a + sin * *b, cos * *b - sin * *a);
+            }
+        }
+    }
+    true
 }
 
 /// What the seed is xor-ed with for restart r (> 0) and for the startup
@@ -581,6 +821,11 @@ impl Cmaes {
                 state.restart(self, model);
             }
             rest = tail;
+        }
+        state.refresh();
+        if state.stop {
+            state.restart(self, model);
+            state.refresh();
         }
         state
     }
@@ -745,6 +990,52 @@ mod tests {
                 _ => {}
             }
             o
+        }
+    }
+
+    #[test]
+    fn the_eigendecomposition_matches_nalgebra() {
+        let mut rng = Rng::new(8);
+        for case in 0..300 {
+            let n = 1 + case % 9;
+            // A random covariance-like matrix, some with repeated or tiny
+            // eigenvalues and some diagonal.
+            let g: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
+            let mut c = DMatrix::from_fn(n, n, |i, j| {
+                (0..n).map(|k| g[i * n + k] * g[j * n + k]).sum::<f64>()
+            });
+            match case % 4 {
+                1 => c = DMatrix::identity(n, n) * 2.5,
+                2 => c = DMatrix::from_diagonal(&c.diagonal()),
+                3 => c += DMatrix::identity(n, n) * 1e6,
+                _ => {}
+            }
+            let (mut q, mut e, mut t) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; n * (n + 3)]);
+            assert!(
+                symmetric_eigen(c.as_slice(), &mut q, &mut e, &mut t),
+                "case {case}"
+            );
+            let q = DMatrix::from_column_slice(n, n, &q);
+            let rebuilt = &q
+                * DMatrix::from_diagonal(&nalgebra::DVector::from_vec(e.clone()))
+                * q.transpose();
+            let scale = c.abs().max();
+            assert!((&rebuilt - &c).abs().max() <= 1e-13 * scale, "case {case}");
+            assert!((q.transpose() * &q - DMatrix::identity(n, n)).abs().max() <= 1e-13);
+            let mut ours = e.clone();
+            let mut theirs: Vec<f64> = nalgebra::SymmetricEigen::new(c.clone())
+                .eigenvalues
+                .iter()
+                .copied()
+                .collect();
+            ours.sort_by(f64::total_cmp);
+            theirs.sort_by(f64::total_cmp);
+            for (a, b) in ours.iter().zip(&theirs) {
+                assert!(
+                    (a - b).abs() <= 1e-13 * scale,
+                    "case {case}: {ours:?} {theirs:?}"
+                );
+            }
         }
     }
 
