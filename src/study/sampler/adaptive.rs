@@ -2,8 +2,9 @@
 //! [`Dim`]s, the finished trials as [`Observed`] points (objectives to be
 //! minimised, a constraint violation, or failed), and the [`Sampler`]
 //! trait: n new points from the history and a generator seeded for the
-//! batch. Pure: no I/O, no clock, no global state, so a batch is a
-//! function of the seed and the history alone.
+//! batch. Pure: no I/O, no clock, and no global state but the replay memo
+//! of [`super::memo`], which changes the cost of a call and never its
+//! result, so a batch is a function of the seed and the history alone.
 
 use super::Rng;
 use crate::study::param::Param;

@@ -11,7 +11,9 @@
 //! with sigma0 and a population larger by `ipop_factor`.
 //!
 //! Replay. A [`Sampler`] keeps no state between batches, so the CMA state
-//! is rebuilt from the history at every call. The first `startup` trials
+//! is a function of the history, rebuilt at every call (resumed from the
+//! [`super::memo`] of the previous call's state when the history starts
+//! with the trials that call consumed, which gives the same state). The first `startup` trials
 //! are a Latin hypercube drawn from the seed; the initial mean is the best
 //! of them (or the centre of the unit cube). The later trials, in trial
 //! order, are cut into generations of the current lambda; each complete
@@ -62,8 +64,9 @@
 //! being finite. Lambda is then multiplied by `ipop_factor` (up to
 //! `MAX_LAMBDA`) and the mean drawn uniformly in the cube.
 //!
-//! Cost. Every call replays every generation of the history (some 300 to
-//! 400 at 10 000 trials of Hartmann-6), so each is kept cheap. B, D and
+//! Cost. A call without a memo replays every generation of the history
+//! (some 300 to 400 at 10 000 trials of Hartmann-6), so each is kept
+//! cheap; in a study, a call replays the generations its batch completed. B, D and
 //! C^(-1/2) are recomputed lazily, as in Hansen's purecma: only once more
 //! than 0.5 / (d (c_1 + c_mu)) generations have passed since the last
 //! decomposition ([`lazy_gap`]: every second generation at lambda = 9 in
@@ -79,6 +82,7 @@
 //! selection, sorting only the mu best.
 
 use super::adaptive::{Dim, Observed, Sampler, Space};
+use super::memo::{self, Memo};
 use super::Rng;
 use nalgebra::DMatrix;
 
@@ -152,6 +156,7 @@ fn sort_key(r: &Rank, index: usize) -> u128 {
 }
 
 /// The strategy parameters for dimension d and population lambda.
+#[derive(Clone)]
 struct Params {
     lambda: usize,
     mu: usize,
@@ -263,6 +268,7 @@ struct Work {
 }
 
 /// The distribution and the bookkeeping of the current run.
+#[derive(Clone)]
 struct State {
     p: Params,
     m: Vec<f64>,
@@ -779,6 +785,9 @@ fn restart_salt(r: usize) -> u64 {
 }
 const STARTUP_SALT: u64 = 0x5354_4152_5455_5053;
 
+/// Replay states of this process's CMA-ES studies (see [`memo`]).
+static MEMO: Memo<State> = Memo::new(true);
+
 impl Cmaes {
     fn sigma0(&self) -> f64 {
         if self.sigma0.is_finite() && self.sigma0 > 0.0 {
@@ -794,8 +803,50 @@ impl Cmaes {
             .clamp(2, MAX_LAMBDA)
     }
 
-    /// The CMA state after every complete generation of the history.
+    /// The CMA state after every complete generation of the history,
+    /// resumed from the [`MEMO`] when an earlier call consumed the first
+    /// trials of this history (the same state either way).
     fn replay(&self, model: &Model, history: &[Observed]) -> State {
+        let key = memo::key(&(self, &model.dims));
+        let (mut state, consumed, from) = match MEMO.get(key, history) {
+            Some(r) => (r.state, r.consumed, Some(r.digest)),
+            None => {
+                let (state, start) = self.fresh(model, history);
+                (state, start, None)
+            }
+        };
+        let mut ws = Work::default();
+        let mut rest = &history[consumed..];
+        while rest.len() >= state.p.lambda {
+            let (members, tail) = rest.split_at(state.p.lambda);
+            state.generation(model, members, &mut ws);
+            if state.stop {
+                state.restart(self, model);
+            }
+            rest = tail;
+        }
+        // A state before the startup trials are all in would start from
+        // another mean than the replay of a longer history: not kept.
+        if history.len() >= self.startup {
+            MEMO.put(
+                key,
+                history,
+                history.len() - rest.len(),
+                state.clone(),
+                from,
+            );
+        }
+        state.refresh();
+        if state.stop {
+            state.restart(self, model);
+            state.refresh();
+        }
+        state
+    }
+
+    /// The state before the first generation, started from the best of
+    /// the startup trials, and how many trials those are.
+    fn fresh(&self, model: &Model, history: &[Observed]) -> (State, usize) {
         let d = model.dims.len();
         let start = self.startup.min(history.len());
         let mut m = vec![0.5; d];
@@ -811,23 +862,7 @@ impl Cmaes {
                 m = u;
             }
         }
-        let mut state = State::new(model, self.lambda0(d), m, self.sigma0());
-        let mut ws = Work::default();
-        let mut rest = &history[start..];
-        while rest.len() >= state.p.lambda {
-            let (members, tail) = rest.split_at(state.p.lambda);
-            state.generation(model, members, &mut ws);
-            if state.stop {
-                state.restart(self, model);
-            }
-            rest = tail;
-        }
-        state.refresh();
-        if state.stop {
-            state.restart(self, model);
-            state.refresh();
-        }
-        state
+        (State::new(model, self.lambda0(d), m, self.sigma0()), start)
     }
 
     /// The startup trials: a Latin hypercube over all dimensions, drawn
@@ -1228,6 +1263,30 @@ mod tests {
         );
     }
 
+    /// The memo changes no suggestion: along a run that restarts, each
+    /// prefix's suggestions resumed from the previous prefix's state are
+    /// those of a replay from the first trial.
+    #[test]
+    fn resumed_replays_suggest_what_fresh_ones_do() {
+        let (p, s) = (Problem::Hartmann6, seeded(3));
+        let space = p.space();
+        let h = drive(&s, &space, |_, x| p.evaluate(x), 3000, 8, |_| false);
+        let (mut resumed, mut restarts) = (0, 0);
+        for k in (0..h.len()).step_by(29) {
+            let warm = MEMO.get(memo::key(&(&s, &Model::of(&space).dims)), &h[..k]);
+            resumed += usize::from(warm.is_some_and(|r| r.consumed > s.startup));
+            let a = s.suggest(&space, &h[..k], 8, &mut Rng::new(k as u64));
+            MEMO.clear();
+            let b = s.suggest(&space, &h[..k], 8, &mut Rng::new(k as u64));
+            assert_eq!(a, b, "prefix {k}");
+            restarts = s.replay(&Model::of(&space), &h[..k]).restarts;
+        }
+        assert!(
+            restarts > 0 && resumed > 50,
+            "{restarts} restarts, {resumed} resumed"
+        );
+    }
+
     /// One call's cost at 10 000 trials of Hartmann-6 (a run in batches of
     /// 8), for n = 1 and n = 8: the mean over 3 rounds of 300 calls, per
     /// call and per point.
@@ -1245,21 +1304,31 @@ mod tests {
             st.restarts,
             st.p.lambda,
         );
-        for n in [1, 8] {
-            let (calls, mut sink, mut means) = (300, 0.0, Vec::new());
-            for round in 0..3 {
-                let t = std::time::Instant::now();
-                for k in 0..calls {
-                    let xs = s.suggest(&space, &h, n, &mut Rng::new(round * calls + k));
-                    sink += xs[0][0];
+        // Cold: no memo, the whole run replayed. In a study: the memo
+        // holds the state after the history less the last batch of 8.
+        for (label, warm) in [("cold", false), ("in a study", true)] {
+            for n in [1, 8] {
+                let (calls, mut sink, mut means) = (300, 0.0, Vec::new());
+                for round in 0..3 {
+                    let mut spent = 0.0;
+                    for k in 0..calls {
+                        MEMO.clear();
+                        if warm {
+                            s.replay(&Model::of(&space), &h[..h.len() - 8]);
+                        }
+                        let t = std::time::Instant::now();
+                        let xs = s.suggest(&space, &h, n, &mut Rng::new(round * calls + k));
+                        spent += t.elapsed().as_secs_f64();
+                        sink += xs[0][0];
+                    }
+                    means.push(spent / calls as f64 * 1e3);
                 }
-                means.push(t.elapsed().as_secs_f64() / calls as f64 * 1e3);
+                let points: Vec<f64> = means.iter().map(|m| m / n as f64).collect();
+                println!(
+                    "{label}, n = {n}: {means:.3?} ms a call, {points:.3?} ms a point in 3 \
+                     rounds of {calls} (checksum {sink:.3})"
+                );
             }
-            let points: Vec<f64> = means.iter().map(|m| m / n as f64).collect();
-            println!(
-                "n = {n}: {means:.3?} ms a call, {points:.3?} ms a point in 3 rounds of \
-                 {calls} (checksum {sink:.3})"
-            );
         }
     }
 }

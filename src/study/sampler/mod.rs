@@ -2,11 +2,12 @@
 //! trial up front, and the adaptive ones ([`adaptive`]: TPE, NSGA-II,
 //! CMA-ES), which suggest each batch from the results of the earlier ones.
 //! Deterministic for a spec and seed (xoshiro256** seeded by splitmix64;
-//! no global state).
+//! no global state but a memo of replays, which only saves work).
 
 pub mod adaptive;
 pub mod cmaes;
 pub mod gp;
+pub mod memo;
 pub mod nsga2;
 pub mod problems;
 pub mod tpe;

@@ -7,7 +7,8 @@
 //! map), and elitist survival under constrained domination.
 //!
 //! The sampler keeps no state: every batch replays the run from the
-//! history. The history, in trial order, is cut into generations of
+//! history (or resumes a memo of an earlier call's replay, to the same
+//! parents). The history, in trial order, is cut into generations of
 //! `population` trials. Generation 0, the first `population` trials, is
 //! space-filling (a Latin hypercube per batch, rotated by the history's
 //! length) and becomes the parent population P_0. Each later complete
@@ -23,8 +24,10 @@
 //! generator alone. A failed trial, or one with a non-finite objective
 //! or violation, is dominated by every other.
 //!
-//! Every call replays about history / `population` generations, so each
-//! selection must be cheap; it never looks at more than the 2 x
+//! A call replays about history / `population` generations, unless the
+//! [`super::memo`] holds the parents after a prefix of the history (a
+//! study's previous call), when it replays only the generations since;
+//! so each selection must be cheap; it never looks at more than the 2 x
 //! `population` trials of P_g and generation g + 1. The history is read
 //! once into a flat table; the parents are kept in an order in which no
 //! trial follows one that dominates it (feasible ones by their objectives
@@ -51,6 +54,7 @@
 //! parents (`measure_suggestion_cost` prints the cost).
 
 use super::adaptive::{Dim, Observed, Sampler, Space};
+use super::memo::{self, Memo};
 use super::Rng;
 use std::cmp::Ordering;
 
@@ -100,6 +104,12 @@ impl Sampler for Nsga2 {
     }
 }
 
+/// Parent populations of this process's NSGA-II studies, by population
+/// size and consumed trials' outcomes (see [`memo`]): the replay's
+/// selection reads only objectives and violations, and the parents are
+/// trial indices whose coordinates the offspring read from the history.
+static MEMO: Memo<Vec<Member>> = Memo::new(false);
+
 /// A member of a parent population: its trial (index into the history),
 /// its front's rank and its crowding distance in that front.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -118,10 +128,16 @@ impl Nsga2 {
             return None;
         }
         let table = Table::new(history);
-        // P_0 is the selection from generation 0 alone (it keeps all).
-        let (mut parents, mut next) = (Vec::with_capacity(pop), Vec::with_capacity(pop));
+        // P_0 is the selection from generation 0 alone (it keeps all);
+        // or the parents after the generations an earlier call replayed.
+        let key = memo::key(&(pop, "nsga2 parents"));
+        let (mut parents, first, from) = match MEMO.get(key, history) {
+            Some(r) => (r.state, r.consumed, Some(r.digest)),
+            None => (Vec::with_capacity(pop), 0, None),
+        };
+        let mut next = Vec::with_capacity(pop);
         let mut scratch = Scratch::default();
-        for start in (0..=history.len() - pop).step_by(pop) {
+        for start in (first..=history.len() - pop).step_by(pop) {
             table.merge(&parents, start..start + pop, &mut scratch);
             let Scratch {
                 pool, ranks, last, ..
@@ -130,6 +146,8 @@ impl Nsga2 {
             table.select(pop, &mut scratch, &mut next);
             std::mem::swap(&mut parents, &mut next);
         }
+        let consumed = history.len() / pop * pop;
+        MEMO.put(key, history, consumed, parents.clone(), from);
         table.crowd_parents(&mut parents);
         Some(parents)
     }
@@ -653,6 +671,8 @@ impl Table {
     /// dominates it; that predicate is monotone in the front's index, so
     /// it is binary-searched. With at most two objectives only a front's
     /// last member can dominate a later trial, so it stands for the front.
+    /// (The replay calls [`Table::rank_into`]; the tests call this.)
+    #[cfg(test)]
     fn rank(&self, sorted: &[usize]) -> Vec<usize> {
         let mut ranks = Vec::with_capacity(sorted.len());
         self.rank_into(sorted, &mut ranks, &mut Vec::new());
@@ -1016,6 +1036,25 @@ mod tests {
         }
     }
 
+    /// The memo changes no suggestion: each prefix's offspring resumed
+    /// from the previous prefix's parents are those of a replay from the
+    /// first trial.
+    #[test]
+    fn resumed_replays_suggest_what_fresh_ones_do() {
+        let h = drive(Problem::Zdt1, 2000, 5, |_| false);
+        let (space, s) = (Problem::Zdt1.space(), Nsga2::default());
+        let mut resumed = 0;
+        for k in (0..h.len()).step_by(23) {
+            let warm = MEMO.get(memo::key(&(s.population, "nsga2 parents")), &h[..k]);
+            resumed += usize::from(warm.is_some_and(|r| r.consumed > s.population));
+            let a = s.suggest(&space, &h[..k], 8, &mut Rng::new(k as u64));
+            MEMO.clear();
+            let b = s.suggest(&space, &h[..k], 8, &mut Rng::new(k as u64));
+            assert_eq!(a, b, "prefix {k}");
+        }
+        assert!(resumed > 50, "{resumed} resumed");
+    }
+
     /// One suggestion's cost with 10 000 finished trials (ZDT1: 30
     /// dimensions, 2 objectives, 200 generations to replay), for calls with
     /// n = 1 and n = 8: the mean over calls, and the median, which a loaded
@@ -1025,22 +1064,48 @@ mod tests {
     fn measure_suggestion_cost() {
         let h = drive(Problem::Zdt1, 10_000, 5, |_| false);
         let (space, s) = (Problem::Zdt1.space(), Nsga2::default());
-        for n in [1, 8] {
-            let mut us: Vec<f64> = (0..300)
-                .map(|c| {
-                    let start = std::time::Instant::now();
-                    std::hint::black_box(s.suggest(&space, &h, n, &mut Rng::new(c)));
-                    start.elapsed().as_secs_f64() * 1e6
-                })
-                .collect();
-            let mean = us.iter().sum::<f64>() / us.len() as f64;
-            us.sort_by(f64::total_cmp);
-            let median = us[us.len() / 2];
-            let per_point = median / n as f64;
-            println!(
-                "ZDT1, 10 000 trials, n = {n}: mean {mean:.0} us, median {median:.0} us \
-                 a call, {per_point:.0} us a point"
-            );
+        let t = std::time::Instant::now();
+        let mut sink = 0u64;
+        for _ in 0..100 {
+            sink ^= memo::digest(std::hint::black_box(&h));
+        }
+        println!(
+            "digest of 10 000 trials: {:.0} us ({sink})",
+            t.elapsed().as_secs_f64() * 1e4
+        );
+        let t = std::time::Instant::now();
+        for _ in 0..100 {
+            std::hint::black_box(Table::new(std::hint::black_box(&h)));
+        }
+        println!(
+            "table of 10 000 trials: {:.0} us",
+            t.elapsed().as_secs_f64() * 1e4
+        );
+        // Cold: no memo, the whole run replayed. In a study: the memo
+        // holds the parents from the history less the last batch of 8
+        // (here one generation short, the dearer case).
+        for (label, warm) in [("cold", false), ("in a study", true)] {
+            for n in [1, 8] {
+                let mut us: Vec<f64> = (0..300)
+                    .map(|c| {
+                        MEMO.clear();
+                        if warm {
+                            std::hint::black_box(s.parents(&h[..h.len() - 8]));
+                        }
+                        let start = std::time::Instant::now();
+                        std::hint::black_box(s.suggest(&space, &h, n, &mut Rng::new(c)));
+                        start.elapsed().as_secs_f64() * 1e6
+                    })
+                    .collect();
+                let mean = us.iter().sum::<f64>() / us.len() as f64;
+                us.sort_by(f64::total_cmp);
+                let median = us[us.len() / 2];
+                let per_point = median / n as f64;
+                println!(
+                    "ZDT1, 10 000 trials, {label}, n = {n}: mean {mean:.0} us, median \
+                     {median:.0} us a call, {per_point:.0} us a point"
+                );
+            }
         }
     }
 }

@@ -149,18 +149,23 @@ impl Sampler for Tpe {
         if history.len() < self.startup || dims.is_empty() || n == 0 {
             return latin_hypercube(space, history, n, self.startup, rng);
         }
-        let usable: Vec<&Observed> = history
-            .iter()
-            .filter(|t| t.x.len() == dims.len() && all_finite(&t.x))
-            .collect();
-        let good = good_group(&usable);
+        // The split reads the outcomes of all trials; only the trials that
+        // become kernels (at most MAX_GOOD + max_bad) are read for their
+        // coordinates, and one with a non-finite coordinate (which no
+        // sampler suggests) is left out of both groups.
+        let usable: Vec<&Observed> = history.iter().filter(|t| t.x.len() == dims.len()).collect();
+        let mut good = good_group(&usable);
         let mut is_good = vec![false; usable.len()];
         good.iter().for_each(|&i| is_good[i] = true);
+        good.retain(|&i| all_finite(&usable[i].x));
         let bad: Vec<usize> = (0..usable.len()).filter(|&i| !is_good[i]).collect();
         let liar = self.batch_mode == BatchMode::ConstantLiar;
         let b = self.bandwidth;
         let l = Parzen::new(dims, b, &usable, &good, &vec![1.0; good.len()], 0);
         let (bad, weights) = thin(bad, max_bad(dims.len()));
+        let (bad, weights): (Vec<usize>, Vec<f64>) = (bad.into_iter().zip(weights))
+            .filter(|(i, _)| all_finite(&usable[*i].x))
+            .unzip();
         let lies = if liar { n } else { 0 };
         let mut g = Parzen::new(dims, b, &usable, &bad, &weights, lies);
 
@@ -192,8 +197,7 @@ impl Sampler for Tpe {
 }
 
 /// Whether every value is finite, without the early exit of `all`, so
-/// that the loop vectorises (every trial's coordinates are read at each
-/// call).
+/// that the loop vectorises.
 fn all_finite(x: &[f64]) -> bool {
     x.iter().fold(true, |ok, v| ok & v.is_finite())
 }
