@@ -325,6 +325,92 @@ impl OrderFit {
     /// less its mean and every fitted order (resolved or not), where the
     /// lines no order explains are to be found.
     pub fn analyse(&self, signal: &[f64]) -> (Vec<OrderLine>, Vec<f64>) {
+        self.analyse_all(&[signal])
+            .pop()
+            .expect("one signal in, one out")
+    }
+
+    /// [`OrderFit::analyse`] of several signals of the same window at once:
+    /// each order's cosine and sine are generated once for all of them,
+    /// and four orders at a time side by side (independent rotations the
+    /// processor overlaps, in lanes the compiler vectorises). Every
+    /// product and sum is the one [`OrderFit::analyse`] of a signal alone
+    /// would take, in the same order, so the results are the same to the
+    /// bit. The trial bench times it beside [`OrderFit::analyse_each`] of
+    /// each signal.
+    pub fn analyse_all(&self, signals: &[&[f64]]) -> Vec<(Vec<OrderLine>, Vec<f64>)> {
+        let m = 1 + 2 * self.steps.len();
+        let mut out = Vec::with_capacity(signals.len());
+        let mut coefs = Vec::with_capacity(signals.len());
+        for signal in signals {
+            let n = self.window.samples.min(signal.len());
+            let mut rhs = nalgebra::DVector::<f64>::zeros(m);
+            rhs[0] = signal[..n].iter().sum();
+            coefs.push(rhs);
+        }
+        // Projections: rhs[1 + 2 f] = sum x_k cos, rhs[2 + 2 f] = sum x_k sin,
+        // every signal from the same rotation (a signal shorter than the
+        // window stops adding at its end).
+        let longest = signals
+            .iter()
+            .map(|s| self.window.samples.min(s.len()))
+            .max()
+            .unwrap_or(0);
+        let lens: Vec<usize> = signals
+            .iter()
+            .map(|s| self.window.samples.min(s.len()))
+            .collect();
+        for (g, group) in self.steps.chunks(LANES).enumerate() {
+            let mut sums = vec![([0.0; LANES], [0.0; LANES]); signals.len()];
+            rotate_lanes(group, longest, |k, c, s| {
+                for ((re, im), (signal, &n)) in sums.iter_mut().zip(signals.iter().zip(&lens)) {
+                    if k < n {
+                        let x = signal[k];
+                        for l in 0..LANES {
+                            re[l] += x * c[l];
+                            im[l] += x * s[l];
+                        }
+                    }
+                }
+            });
+            for (rhs, (re, im)) in coefs.iter_mut().zip(&sums) {
+                for l in 0..group.len() {
+                    rhs[1 + 2 * (g * LANES + l)] = re[l];
+                    rhs[2 + 2 * (g * LANES + l)] = im[l];
+                }
+            }
+        }
+        for (rhs, signal) in coefs.iter_mut().zip(signals) {
+            let coef = &self.gram_inv * &*rhs;
+            let n = self.window.samples.min(signal.len());
+            let mut residual: Vec<f64> = signal[..n].iter().map(|x| x - coef[0]).collect();
+            // Each sample less order 0, then 1, ...: the sequence of the
+            // subtractions is that of one order at a time over all samples.
+            for (g, group) in self.steps.chunks(LANES).enumerate() {
+                let (mut a, mut b) = ([0.0; LANES], [0.0; LANES]);
+                for l in 0..group.len() {
+                    a[l] = coef[1 + 2 * (g * LANES + l)];
+                    b[l] = coef[2 + 2 * (g * LANES + l)];
+                }
+                // Idle lanes subtract a * 1 + b * 0 = 0 with a = b = 0,
+                // which leaves every residual as it was, to the bit.
+                rotate_lanes(group, n, |k, c, s| {
+                    let mut r = residual[k];
+                    for l in 0..LANES {
+                        r -= a[l] * c[l] + b[l] * s[l];
+                    }
+                    residual[k] = r;
+                });
+            }
+            out.push((self.lines_of(&coef), residual));
+        }
+        out
+    }
+
+    /// [`OrderFit::analyse`] one order at a time over all samples, as
+    /// it was first written: the baseline the trial bench times beside
+    /// [`OrderFit::analyse_all`] (and the tests' reference for it).
+    pub fn analyse_each(&self, signal: &[f64]) -> (Vec<OrderLine>, Vec<f64>) {
         let n = self.window.samples.min(signal.len());
         let m = 1 + 2 * self.steps.len();
         let mut rhs = nalgebra::DVector::<f64>::zeros(m);
@@ -344,9 +430,12 @@ impl OrderFit {
             let (a, b) = (coef[1 + 2 * f], coef[2 + 2 * f]);
             rotate(step, n, |k, c, s| residual[k] -= a * c + b * s);
         }
+        (self.lines_of(&coef), residual)
+    }
+
+    fn lines_of(&self, coef: &nalgebra::DVector<f64>) -> Vec<OrderLine> {
         let t = self.window.length_s();
-        let lines = self
-            .orders
+        self.orders
             .iter()
             .enumerate()
             .map(|(j, o)| {
@@ -369,14 +458,54 @@ impl OrderFit {
                     reason,
                 }
             })
-            .collect();
-        (lines, residual)
+            .collect()
+    }
+}
+
+/// Orders generated side by side in [`rotate_lanes`].
+const LANES: usize = 4;
+
+/// [`rotate`] of up to [`LANES`] orders at once: `f(k, cos, sin)` with
+/// lane l the phase `phase_l + step_l k` (lanes past the group's orders
+/// hold a zero step and phase, cos 1 and sin 0, which the callers skip
+/// or multiply by zero). Each lane's numbers are exactly those of
+/// [`rotate`] for its order.
+fn rotate_lanes(
+    group: &[(f64, f64)],
+    n: usize,
+    mut f: impl FnMut(usize, &[f64; LANES], &[f64; LANES]),
+) {
+    let (mut step, mut phase) = ([0.0; LANES], [0.0; LANES]);
+    for (l, &(st, ph)) in group.iter().enumerate() {
+        step[l] = st;
+        phase[l] = ph;
+    }
+    let (mut ds, mut dc) = ([0.0; LANES], [1.0; LANES]);
+    let (mut s, mut c) = ([0.0; LANES], [1.0; LANES]);
+    for l in 0..LANES {
+        (ds[l], dc[l]) = step[l].sin_cos();
+        (s[l], c[l]) = phase[l].sin_cos();
+    }
+    for k in 0..n {
+        f(k, &c, &s);
+        if (k + 1) % 1024 == 0 {
+            for l in 0..LANES {
+                (s[l], c[l]) = crate::numeric::sin_cos(phase[l] + step[l] * (k + 1) as f64);
+            }
+        } else {
+            for l in 0..LANES {
+                let c1 = c[l] * dc[l] - s[l] * ds[l];
+                s[l] = s[l] * dc[l] + c[l] * ds[l];
+                c[l] = c1;
+            }
+        }
     }
 }
 
 /// Call `f(k, cos, sin)` of the phase `phase + step k` for k in 0..n, by
 /// rotation, re-seeded exactly every 1024 samples so that rounding cannot
-/// build up over long windows.
+/// build up over long windows. (One order at a time, for
+/// [`OrderFit::analyse_each`].)
 fn rotate(step: (f64, f64), n: usize, mut f: impl FnMut(usize, f64, f64)) {
     let (step, phase) = step;
     let (ds, dc) = step.sin_cos();
@@ -448,6 +577,47 @@ mod tests {
 
     fn order(label: OrderLabel, k: u32, hz: f64) -> Order {
         Order { label, k, hz }
+    }
+
+    #[test]
+    fn several_signals_and_orders_at_once_equal_one_at_a_time_to_the_bit() {
+        let mut rng = Rng::new(11);
+        let rate = 5000.0;
+        // 1 to 9 orders: full groups of four, and groups with idle lanes.
+        for count in 1..=9usize {
+            let n = 20_000 + 777 * count;
+            let tones: Vec<(f64, f64, f64)> = (0..count)
+                .map(|k| {
+                    (
+                        1.0 + k as f64,
+                        3.0 + 37.0 * k as f64 + rng.uniform(),
+                        20.0 * k as f64,
+                    )
+                })
+                .collect();
+            let orders: Vec<Order> = tones
+                .iter()
+                .enumerate()
+                .map(|(k, t)| order(OrderLabel::Resonance, k as u32 + 1, t.1))
+                .collect();
+            let window = Window {
+                start_s: 1.3,
+                samples: n,
+                rate_hz: rate,
+                whole_periods_of: None,
+            };
+            let fit = OrderFit::new(window, &orders);
+            let signals: Vec<Vec<f64>> = (0..3)
+                .map(|s| tone_signal(rate, n, 1.3, &tones, 0.1 * s as f64, 0.3, &mut rng))
+                .collect();
+            let refs: Vec<&[f64]> = signals.iter().map(|s| s.as_slice()).collect();
+            let together = fit.analyse_all(&refs);
+            for (signal, (lines, residual)) in signals.iter().zip(&together) {
+                let (expected_lines, expected) = fit.analyse_each(signal);
+                assert_eq!(residual, &expected, "{count} orders");
+                assert_eq!(lines, &expected_lines, "{count} orders");
+            }
+        }
     }
 
     #[test]

@@ -8,9 +8,65 @@
 //! larger neighbour, the offset is d = (2r - 1) / (r + 1) bins and the
 //! amplitude |X[k]| / W(d), W(d) = sin(pi d) / (pi d (1 - d^2)).
 
-use rustfft::{num_complex::Complex, FftPlanner};
+use rustfft::{num_complex::Complex, Fft, FftPlanner};
 use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
 use std::f64::consts::PI;
+use std::sync::Arc;
+
+/// A length's FFT plan, its scratch space and its Hann window with the
+/// window's gain (sum(w) / 2).
+struct Plan {
+    fft: Arc<dyn Fft<f64>>,
+    scratch: Vec<Complex<f64>>,
+    window: Vec<f64>,
+    gain: f64,
+}
+
+/// A thread's plans by length. A study's trials share a window length,
+/// so planning (the twiddles, Bluestein's for awkward lengths) and the
+/// window's n cosines are paid once per thread and length, not at every
+/// spectrum (the trial bench times it beside [`Spectrum::of_unplanned`]).
+/// The plans are those a fresh planner makes, so the spectra are the
+/// same to the bit (tested).
+struct Plans {
+    planner: FftPlanner<f64>,
+    by_length: Vec<(usize, Plan)>,
+}
+
+/// The most lengths a thread keeps (the oldest goes first).
+const PLANS_KEPT: usize = 8;
+
+impl Plans {
+    fn of(&mut self, n: usize) -> &mut Plan {
+        if let Some(k) = self.by_length.iter().position(|(len, _)| *len == n) {
+            return &mut self.by_length[k].1;
+        }
+        if self.by_length.len() == PLANS_KEPT {
+            self.by_length.remove(0);
+        }
+        let fft = self.planner.plan_fft_forward(n);
+        let window: Vec<f64> = (0..n)
+            .map(|k| 0.5 - 0.5 * (2.0 * PI * k as f64 / n as f64).cos())
+            .collect();
+        let gain = window.iter().sum::<f64>() / 2.0;
+        let plan = Plan {
+            scratch: vec![Complex::new(0.0, 0.0); fft.get_inplace_scratch_len()],
+            fft,
+            window,
+            gain,
+        };
+        self.by_length.push((n, plan));
+        &mut self.by_length.last_mut().expect("just pushed").1
+    }
+}
+
+thread_local! {
+    static PLANS: RefCell<Plans> = RefCell::new(Plans {
+        planner: FftPlanner::new(),
+        by_length: Vec::new(),
+    });
+}
 
 /// A one-sided amplitude spectrum.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,6 +88,36 @@ impl Spectrum {
             };
         }
         let mean = signal.iter().sum::<f64>() / n as f64;
+        let amplitudes = PLANS.with(|plans| {
+            let mut plans = plans.borrow_mut();
+            let plan = plans.of(n);
+            let mut buf: Vec<Complex<f64>> = signal
+                .iter()
+                .zip(&plan.window)
+                .map(|(x, w)| Complex::new((x - mean) * w, 0.0))
+                .collect();
+            let Plan {
+                fft, scratch, gain, ..
+            } = plan;
+            fft.process_with_scratch(&mut buf, scratch);
+            let half = n / 2 + 1;
+            buf[..half].iter().map(|c| c.norm() / *gain).collect()
+        });
+        Self {
+            resolution_hz: sample_rate_hz / n as f64,
+            amplitudes,
+        }
+    }
+
+    /// [`Spectrum::of`] with a plan and a window made for this call alone,
+    /// as it was first written: the baseline the trial bench times beside
+    /// it (the same numbers).
+    pub fn of_unplanned(signal: &[f64], sample_rate_hz: f64) -> Self {
+        let n = signal.len();
+        if n < 4 {
+            return Self::of(signal, sample_rate_hz);
+        }
+        let mean = signal.iter().sum::<f64>() / n as f64;
         let window: Vec<f64> = (0..n)
             .map(|k| 0.5 - 0.5 * (2.0 * PI * k as f64 / n as f64).cos())
             .collect();
@@ -43,10 +129,9 @@ impl Spectrum {
             .collect();
         FftPlanner::new().plan_fft_forward(n).process(&mut buf);
         let half = n / 2 + 1;
-        let amplitudes = buf[..half].iter().map(|c| c.norm() / gain).collect();
         Self {
             resolution_hz: sample_rate_hz / n as f64,
-            amplitudes,
+            amplitudes: buf[..half].iter().map(|c| c.norm() / gain).collect(),
         }
     }
 
@@ -224,6 +309,31 @@ mod tests {
                         .sum::<f64>()
             })
             .collect()
+    }
+
+    #[test]
+    fn planned_spectra_equal_fresh_ones_to_the_bit() {
+        // A power of two, a smooth length, a prime (Bluestein) and the
+        // paper run's 89 x 449; each twice, the second from the thread's
+        // plans, and more lengths than the thread keeps.
+        let lengths = [
+            4096, 40_000, 4999, 39_961, 1000, 1001, 1002, 1003, 1004, 1005, 1006,
+        ];
+        for round in 0..2 {
+            for (k, &n) in lengths.iter().enumerate() {
+                let x = sines(
+                    5000.0,
+                    n,
+                    &[(1.0, 7.5 + k as f64), (0.1, 488.0)],
+                    0.2 * round as f64,
+                );
+                assert_eq!(
+                    Spectrum::of(&x, 5000.0),
+                    Spectrum::of_unplanned(&x, 5000.0),
+                    "{n}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -275,6 +275,27 @@ pub fn score_coupled(
     scenario: &CoupledScenario,
     run: &CoupledRun,
 ) -> CoupledScores {
+    score_with(model, scenario, run, false)
+}
+
+/// [`score_coupled`] as it was first written: each signal's orders one at
+/// a time ([`OrderFit::analyse_each`]) and every spectrum planned afresh
+/// ([`Spectrum::of_unplanned`]). The same scores to the bit; the baseline
+/// the trial bench times beside it.
+pub fn score_coupled_baseline(
+    model: &DriveModel,
+    scenario: &CoupledScenario,
+    run: &CoupledRun,
+) -> CoupledScores {
+    score_with(model, scenario, run, true)
+}
+
+fn score_with(
+    model: &DriveModel,
+    scenario: &CoupledScenario,
+    run: &CoupledRun,
+    baseline: bool,
+) -> CoupledScores {
     let rec = &run.record;
     let rate = rec.rate_hz();
     let steady_speed = SpeedProfile::new(
@@ -303,13 +324,29 @@ pub fn score_coupled(
         window,
         &orders(&characteristic, scenario.dead_time_v.is_some(), 0.5 * rate),
     );
+    let analysed = if baseline {
+        vec![
+            fit.analyse_each(&te),
+            fit.analyse_each(&acc),
+            fit.analyse_each(&speed),
+        ]
+    } else {
+        fit.analyse_all(&[&te, &acc, &speed])
+    };
+    let mut analysed = analysed.into_iter();
+    let mut next = || analysed.next().expect("three signals in, three out");
     let ((te_orders, te_rest), (accel_orders, acc_rest), (speed_orders, speed_rest)) =
-        (fit.analyse(&te), fit.analyse(&acc), fit.analyse(&speed));
+        (next(), next(), next());
     // Lines no order explains are looked for in what the fit leaves.
+    let spectrum = if baseline {
+        Spectrum::of_unplanned
+    } else {
+        Spectrum::of
+    };
     let (te_s, acc_s, speed_s) = (
-        Spectrum::of(&te_rest, rate),
-        Spectrum::of(&acc_rest, rate),
-        Spectrum::of(&speed_rest, rate),
+        spectrum(&te_rest, rate),
+        spectrum(&acc_rest, rate),
+        spectrum(&speed_rest, rate),
     );
     CoupledScores {
         final_displacement_mm: *rec.load_position_mm.last().unwrap_or(&0.0),

@@ -22,7 +22,9 @@ pub mod sweep;
 
 pub use ask::sample;
 pub use controller::{ControllerSpace, TuneSpec};
-pub use run::{evaluate, evaluate_all, evaluate_within, Artifacts, Metrics, Outcome};
+pub use run::{
+    evaluate, evaluate_all, evaluate_profiled, evaluate_within, Artifacts, Metrics, Outcome, Phases,
+};
 pub use sampler::Params;
 pub use scenario::ScenarioSpec;
 pub use space::{SpecError, StudySpec};

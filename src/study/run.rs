@@ -72,24 +72,46 @@ pub fn evaluate(spec: &StudySpec, params: &Params) -> Outcome {
 /// [`evaluate`] that stops when `budget` runs out (a failed trial that
 /// says so). Studies never set one: their trials are deterministic.
 pub fn evaluate_within(spec: &StudySpec, params: &Params, budget: &Budget) -> Outcome {
+    evaluate_profiled(spec, params, budget).0
+}
+
+/// The wall time of each phase of a trial, ms, in the order they ran
+/// (a failed trial's up to its failure). Taking the laps costs some 0.1 us.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Phases(pub Vec<(&'static str, f64)>);
+
+impl Phases {
+    fn lap(&mut self, name: &'static str, since: &mut std::time::Instant) {
+        let now = std::time::Instant::now();
+        self.0.push((name, (now - *since).as_secs_f64() * 1e3));
+        *since = now;
+    }
+}
+
+/// [`evaluate_within`] with the time of each phase (the profile bench's).
+pub fn evaluate_profiled(spec: &StudySpec, params: &Params, budget: &Budget) -> (Outcome, Phases) {
     let started = std::time::Instant::now();
-    let result = evaluate_inner(spec, params, budget);
+    let mut phases = Phases::default();
+    let result = evaluate_inner(spec, params, budget, &mut phases);
     let wall_ms = started.elapsed().as_secs_f64() * 1e3;
-    match result {
+    let outcome = match result {
         Ok((metrics, artifacts)) => Outcome::Complete {
             metrics,
             artifacts,
             wall_ms,
         },
         Err(error) => Outcome::Failed { error, wall_ms },
-    }
+    };
+    (outcome, phases)
 }
 
 fn evaluate_inner(
     spec: &StudySpec,
     p: &Params,
     budget: &Budget,
+    phases: &mut Phases,
 ) -> Result<(Metrics, Artifacts), String> {
+    let mut since = std::time::Instant::now();
     let get = |name: &str| {
         p.get(name)
             .copied()
@@ -117,6 +139,7 @@ fn evaluate_inner(
     let gear = GearDesign::new(&gear_spec).map_err(|e| format!("invalid design: {e}"))?;
     let mut drive = FeedDrive::with_gear(gear);
     drive.grade = grade as u32;
+    phases.lap("gear design", &mut since);
     let mut metrics = Metrics::new();
     match &spec.controller {
         ControllerSpace::Gains(_) => {
@@ -135,6 +158,7 @@ fn evaluate_inner(
             drive.gains.current_ki = tuned.current_ki;
         }
     }
+    phases.lap("tuning", &mut since);
     let margins = analyse(
         &SpeedPlant::from_drive(
             &drive,
@@ -148,7 +172,9 @@ fn evaluate_inner(
         drive.gains.speed_ki,
         1.0,
     );
+    phases.lap("margins", &mut since);
     let model = drive.model().map_err(|e| format!("accuracy grade: {e}"))?;
+    phases.lap("model (stiffness curve, meshing error)", &mut since);
     // A swept feed is the trial's parameter; a fixed one the scenario's
     // (trials stored before feeds could vary have none).
     let feed_mm_s = p
@@ -161,7 +187,12 @@ fn evaluate_inner(
         .to_coupled(&drive, feed_mm_s)
         .map_err(|e| format!("scenario.{e}"))?;
     let run = simulate_coupled_within(&model, &scenario, budget).map_err(|e| e.to_string())?;
+    phases.lap(
+        "simulation (propagators, integration, recording)",
+        &mut since,
+    );
     let scores = score_coupled(&model, &scenario, &run);
+    phases.lap("scores (window, order fits, spectra)", &mut since);
     let rec = &run.record;
     // Start-up: overshoot and settling of the motor speed from rest to the command.
     let target_rpm = scenario.motor_speed_rad_s * RPM_PER_RAD_S;
@@ -218,7 +249,9 @@ fn evaluate_inner(
             .collect();
         return Err(format!("non-finite metrics: {bad:?}"));
     }
+    phases.lap("metrics (start-up, tolerances)", &mut since);
     let artifacts = artifacts_of(rec, &scores);
+    phases.lap("artifacts (trace, spectrum, decimation)", &mut since);
     Ok((metrics, artifacts))
 }
 

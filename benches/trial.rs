@@ -1,0 +1,136 @@
+//! Bench: where one trial's time goes. The 10 s paper-coupled scenario
+//! with the speed PI tuned for M_s 1.4 (250 us loop delay), scored and its
+//! artifacts built, one core: the median wall time of every phase of
+//! `study::evaluate_profiled` over 15 trials of a helix x grade space,
+//! then the serialisation of what a trial stores and the database write
+//! of a 32-trial study on one thread (per trial). Prints figures; asserts
+//! nothing. Run: cargo bench --bench trial
+
+use feedopt::budget::Budget;
+use feedopt::drive::{
+    score_coupled, score_coupled_baseline, simulate_coupled, CoupledScenario, FeedDrive,
+};
+use feedopt::store::Store;
+use feedopt::study::{evaluate_profiled, sample, Outcome, StudySpec};
+use feedopt::worker::runner;
+use std::time::Instant;
+
+const SPEC: &str = r#"{"name":"trial profile","scenario":{"duration_s":10},
+    "gear":{"helix_deg":{"range":[12,28]},"grade":{"range":[4,9],"int":true}},
+    "controller":{"tune":{"ms":1.4,"delay_us":250}},
+    "objectives":[{"metric":"te_rms_um","direction":"min"}],
+    "sampler":{"kind":"lhs","trials":15,"seed":5}}"#;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let spec: StudySpec = serde_json::from_str(SPEC).expect("the bench's spec parses");
+    let trials = sample(&spec);
+    // One trial to warm the caches and the allocator, not counted.
+    evaluate_profiled(&spec, &trials[0], &Budget::unlimited());
+    let mut names: Vec<&'static str> = Vec::new();
+    let mut laps: Vec<Vec<f64>> = Vec::new();
+    let (mut walls, mut encode_ms, mut stored_bytes) = (Vec::new(), Vec::new(), Vec::new());
+    for params in &trials {
+        let (outcome, phases) = evaluate_profiled(&spec, params, &Budget::unlimited());
+        let Outcome::Complete {
+            metrics,
+            artifacts,
+            wall_ms,
+        } = outcome
+        else {
+            panic!("the bench's trials complete: {outcome:?}");
+        };
+        for (k, (name, ms)) in phases.0.iter().enumerate() {
+            if names.len() <= k {
+                names.push(name);
+                laps.push(Vec::new());
+            }
+            laps[k].push(*ms);
+        }
+        walls.push(wall_ms);
+        let t = Instant::now();
+        let m = serde_json::to_string(&metrics).expect("metrics serialise");
+        let a = serde_json::to_string(&artifacts).expect("artifacts serialise");
+        encode_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        stored_bytes.push((m.len() + a.len()) as f64);
+    }
+    let wall = median(walls);
+    println!(
+        "one trial, paper-coupled 10 s, tuned (M_s 1.4, 250 us), one core: {wall:.2} ms \
+         (median of {}; goal <= 10 ms)",
+        trials.len()
+    );
+    for (name, v) in names.iter().zip(laps) {
+        let ms = median(v);
+        println!("  {name:<50} {ms:>7.3} ms  {:>5.1} %", ms / wall * 100.0);
+    }
+    println!(
+        "  {:<50} {:>7.3} ms  ({:.0} bytes of metrics and artifacts JSON)",
+        "serialisation (metrics, artifacts)",
+        median(encode_ms),
+        median(stored_bytes)
+    );
+
+    // The scores beside their first version, interleaved so that the
+    // machine's drift falls on both alike (the fastest of each, and the
+    // median), on the paper run.
+    let model = FeedDrive::paper().model().expect("the paper drive builds");
+    let scenario = CoupledScenario::paper();
+    let run = simulate_coupled(&model, &scenario).expect("the paper run is stable");
+    let (mut now, mut before) = (Vec::new(), Vec::new());
+    let mut same = true;
+    for _ in 0..11 {
+        let t = Instant::now();
+        let a = score_coupled_baseline(&model, &scenario, &run);
+        before.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        let b = score_coupled(&model, &scenario, &run);
+        now.push(t.elapsed().as_secs_f64() * 1e3);
+        same &= format!("{a:?}") == format!("{b:?}");
+    }
+    let fastest = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    println!(
+        "scores of the paper run: {:.2} ms (fastest {:.2}), first version {:.2} ms (fastest \
+         {:.2}); the same scores: {same}",
+        median(now.clone()),
+        fastest(&now),
+        median(before.clone()),
+        fastest(&before)
+    );
+
+    // The database: a 32-trial study of the same space on one thread.
+    let dir = std::env::temp_dir().join(format!("feedopt-bench-trial-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a temporary directory");
+    let url = format!("sqlite://{}", dir.join("bench.db").display());
+    let mut spec = spec;
+    spec.sampler.trials = 32;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .expect("a runtime");
+    let summary = rt.block_on(async {
+        let store = Store::open(&url).await.expect("the bench's database opens");
+        let id = store
+            .create_study(&spec, &sample(&spec))
+            .await
+            .expect("the study is stored");
+        runner::run_study(&store, id, 1, |_| {})
+            .await
+            .expect("the study runs")
+    });
+    let per_trial = |s: f64| s / summary.completed.max(1) as f64 * 1e3;
+    println!(
+        "study of {} trials on one thread: {:.2} ms a trial in all, of which the database \
+         {:.3} ms ({:.1} trials/s)",
+        summary.completed,
+        per_trial(summary.wall_s),
+        per_trial(summary.db_s),
+        summary.completed as f64 / summary.wall_s
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
