@@ -3,14 +3,16 @@
 # throughput against the CLI's. Uses `hey` (Debian's package) at a fixed
 # rate: 200 requests/s for 8 s on GET /v1/studies/{id} and on
 # GET /v1/studies/{id}/trials, one after the other, during the study.
-# Prints p50/p99 and trials/s. Run: bash benches/service.sh
+# Prints p50/p99 and trials/s, with the trial threads at the server's own
+# priority and at the default nice 10. Run: bash benches/service.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v hey >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq hey >/dev/null; }
 cargo build --release -q
 bin=target/release/feedopt
 work=$(mktemp -d)
-trap 'kill $server 2>/dev/null || true; rm -rf "$work"' EXIT
+server=
+trap '[ -n "$server" ] && kill $server 2>/dev/null; rm -rf "$work"' EXIT
 
 # The study: 600 trials of 10 s paper-coupled runs (about 12 s on 2 cores).
 cat > "$work/spec.json" <<'JSON'
@@ -24,29 +26,47 @@ cli_start=$(date +%s.%N)
 "$bin" study run "$work/spec.json" --db "sqlite://$work/cli.db" --json > "$work/cli.json" 2>/dev/null
 cli_s=$(python3 -c "import json;print(json.load(open('$work/cli.json'))['wall_s'])")
 
-"$bin" serve --bind 127.0.0.1:0 --db "sqlite://$work/svc.db" > "$work/serve.out" 2>/dev/null &
-server=$!
-for _ in $(seq 50); do grep -q http "$work/serve.out" && break; sleep 0.1; done
-addr=$(sed -n 's#.*http://\([^/]*\)/.*#\1#p' "$work/serve.out")
-curl -s -X POST -H 'Content-Type: application/json' --data @"$work/spec.json" "http://$addr/v1/studies" > /dev/null
-t0=$(date +%s.%N)
-hey -z 8s -c 4 -q 50 "http://$addr/v1/studies/1" > "$work/study.txt"
-hey -z 8s -c 4 -q 50 "http://$addr/v1/studies/1/trials?limit=100" > "$work/trials.txt"
-while ! curl -s "http://$addr/v1/studies/1" | grep -q '"state":"done"'; do sleep 0.05; done
-t1=$(date +%s.%N)
+# The service twice: trial threads at the server's own priority
+# (--trial-nice 0, as before) and at the default nice 10.
+run_service() {
+    local nice=$1 dir="$work/nice$1"
+    mkdir -p "$dir"
+    "$bin" serve --bind 127.0.0.1:0 --db "sqlite://$dir/svc.db" --trial-nice "$nice" > "$dir/serve.out" 2>/dev/null &
+    server=$!
+    for _ in $(seq 50); do grep -q http "$dir/serve.out" && break; sleep 0.1; done
+    local addr
+    addr=$(sed -n 's#.*http://\([^/]*\)/.*#\1#p' "$dir/serve.out")
+    curl -s -X POST -H 'Content-Type: application/json' --data @"$work/spec.json" "http://$addr/v1/studies" > /dev/null
+    local t0 t1
+    t0=$(date +%s.%N)
+    hey -z 8s -c 4 -q 50 "http://$addr/v1/studies/1" > "$dir/study.txt"
+    hey -z 8s -c 4 -q 50 "http://$addr/v1/studies/1/trials?limit=100" > "$dir/trials.txt"
+    while ! curl -s "http://$addr/v1/studies/1" | grep -q '"state":"done"'; do sleep 0.05; done
+    t1=$(date +%s.%N)
+    kill $server 2>/dev/null || true
+    wait $server 2>/dev/null || true
+    echo "$t0 $t1" > "$dir/times"
+}
+run_service 0
+run_service 10
 
-python3 - "$work" "$cli_s" "$t0" "$t1" <<'PY'
+python3 - "$work" "$cli_s" <<'PY'
 import re, sys
-work, cli_s, t0, t1 = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+work, cli_s = sys.argv[1], float(sys.argv[2])
 def pct(path, p):
     m = re.search(r"\s%d%%+ in ([0-9.]+) secs" % p, open(path).read())
     return float(m.group(1)) * 1e3 if m else float("nan")
 def rate(path):
     m = re.search(r"Requests/sec:\s+([0-9.]+)", open(path).read())
     return float(m.group(1)) if m else float("nan")
-for name in ("study", "trials"):
-    f = f"{work}/{name}.txt"
-    print(f"GET /v1/studies/1{'/trials?limit=100' if name == 'trials' else ''}: {rate(f):.0f} req/s, p50 {pct(f, 50):.2f} ms, p99 {pct(f, 99):.2f} ms (goal p99 <= 10 ms)")
-svc_s = t1 - t0
-print(f"study of 600 trials: CLI {600 / cli_s:.1f} trials/s, service under read load {600 / svc_s:.1f} trials/s ({(600 / svc_s) / (600 / cli_s) * 100:.0f} % of the CLI; goal >= 90 %)")
+print(f"study of 600 trials through the CLI: {600 / cli_s:.1f} trials/s")
+for nice in (0, 10):
+    d = f"{work}/nice{nice}"
+    print(f"service, trial threads at nice {nice}{' (before)' if nice == 0 else ' (the default)'}:")
+    for name in ("study", "trials"):
+        f = f"{d}/{name}.txt"
+        print(f"  GET /v1/studies/1{'/trials?limit=100' if name == 'trials' else ''}: {rate(f):.0f} req/s, p50 {pct(f, 50):.2f} ms, p99 {pct(f, 99):.2f} ms (goal p99 <= 10 ms)")
+    t0, t1 = map(float, open(f"{d}/times").read().split())
+    svc_s = t1 - t0
+    print(f"  study under read load: {600 / svc_s:.1f} trials/s ({(600 / svc_s) / (600 / cli_s) * 100:.0f} % of the CLI; goal >= 90 %)")
 PY

@@ -27,6 +27,7 @@ async fn api(tag: &str, token: Option<&str>, threads: usize, budgets: Budgets) -
         token: token.map(str::to_string),
         local_workers: true,
         budgets,
+        trial_nice: feedopt::server::TRIAL_NICE,
     };
     let (router, _state) = feedopt::server::build(&opts).await.unwrap();
     Api { router, _dir: dir }

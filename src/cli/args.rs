@@ -233,6 +233,11 @@ pub struct ServeArgs {
     /// (default: 10 s, 10 s and 20 s)
     #[arg(long = "request-budget-s", value_parser = ranged(REQUEST_BUDGET_S))]
     pub request_budget_s: Option<f64>,
+    /// Niceness of the trial threads, 0..=19 (default 10; 0: as the server's own): requests are
+    /// answered first while a study runs (Linux)
+    #[arg(long = "trial-nice", default_value_t = feedopt::server::TRIAL_NICE,
+          value_parser = clap::value_parser!(i32).range(0..=19))]
+    pub trial_nice: i32,
 }
 
 #[derive(Debug, Args)]

@@ -80,6 +80,38 @@ pub struct ServeOptions {
     /// Run studies in this process (false: `feedopt work` processes do).
     pub local_workers: bool,
     pub budgets: Budgets,
+    /// Niceness of the trial threads, 0..=19 (Linux; elsewhere ignored):
+    /// the runtime's threads, which answer requests, keep theirs (0), so
+    /// the scheduler gives them a core as soon as a request arrives while
+    /// the trial threads still take every core the requests leave idle.
+    pub trial_nice: i32,
+}
+
+/// The default [`ServeOptions::trial_nice`]: at 10 a trial thread weighs
+/// about a tenth of a request thread in Linux's scheduler.
+pub const TRIAL_NICE: i32 = 10;
+
+/// Lowers the calling thread's priority to `nice` (Linux: setpriority on
+/// the thread's id applies to that thread alone). A failure is logged and
+/// otherwise ignored: the threads then run at the process's priority.
+fn set_thread_nice(nice: i32) {
+    if nice <= 0 {
+        return;
+    }
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: gettid and setpriority take and return plain integers.
+        let done = unsafe {
+            let tid = libc::gettid();
+            libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, nice)
+        };
+        if done != 0 {
+            tracing::warn!(
+                "trial thread: nice {nice} refused ({})",
+                std::io::Error::last_os_error()
+            );
+        }
+    }
 }
 
 /// Counters for `/metrics`.
@@ -220,9 +252,11 @@ pub async fn build(opts: &ServeOptions) -> Result<(axum::Router, AppState), Serv
     let (tx, rx) = mpsc::unbounded_channel();
     let threads = opts.threads.max(1);
     let local_workers = opts.local_workers;
+    let nice = opts.trial_nice.clamp(0, 19);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|k| format!("feedopt-trial-{k}"))
+        .start_handler(move |_| set_thread_nice(nice))
         .build()
         .map_err(|e| ServeError::Pool(e.to_string()))?;
     let state = AppState {

@@ -14,6 +14,7 @@ pub fn serve(args: ServeArgs) -> Result<(), CliError> {
         threads: threads_or_default(args.threads),
         token: args.token,
         local_workers: !args.no_local_workers,
+        trial_nice: args.trial_nice,
         budgets: args.request_budget_s.map_or_else(Budgets::default, |s| {
             Budgets::all(Duration::from_secs_f64(s))
         }),
