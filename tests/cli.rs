@@ -282,6 +282,7 @@ fn simulate_paper_coupled_json_and_csv() {
     let tmp = TempDir::new("cli-sim");
     let dir = tmp.path();
     let csv = dir.join("run.csv");
+    let model = dir.join("model.json");
     let v = json(&[
         "simulate",
         "--scenario",
@@ -289,7 +290,19 @@ fn simulate_paper_coupled_json_and_csv() {
         "--json",
         "--csv",
         csv.to_str().unwrap(),
+        "--model-json",
+        model.to_str().unwrap(),
     ]);
+    // The model's numbers for a reference implementation: the paper's
+    // 300 kg carriage and 1:50 reducer, the curve, and this run's TE.
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    assert_eq!(num(&m["mechanics"], "load_mass_kg"), 300.0);
+    assert_eq!(num(&m["mechanics"], "ratio"), 50.0);
+    let samples = m["stiffness_samples_n_per_m"].as_array().unwrap();
+    let mean = samples.iter().map(|s| s.as_f64().unwrap()).sum::<f64>() / samples.len() as f64;
+    assert!((mean / num(&m, "stiffness_mean_n_per_m") - 1.0).abs() < 1e-12);
+    assert_eq!(num(&m, "te_rms_um"), num(&v, "te_rms_um"));
+    assert_eq!(m["final_state"].as_array().unwrap().len(), 13);
     for key in [
         "final_displacement_mm",
         "te_mean_um",
@@ -345,6 +358,13 @@ fn simulate_rejects_bad_input_in_one_line() {
     one_line_error(&["simulate", "--grade", "0"]);
     one_line_error(&["simulate", "--dead-time-v", "nan"]);
     one_line_error(&["simulate", "--preset", "nope"]);
+    one_line_error(&[
+        "simulate",
+        "--scenario",
+        "motor-step",
+        "--model-json",
+        "m.json",
+    ]);
 }
 
 #[test]

@@ -306,6 +306,10 @@ pub struct SimulateArgs {
     /// Write the recorded time series as CSV
     #[arg(long)]
     pub csv: Option<PathBuf>,
+    /// paper-coupled: write every number the model's right-hand side reads, as JSON (for the
+    /// compiled-Python reference in benches/)
+    #[arg(long = "model-json")]
+    pub model_json: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }

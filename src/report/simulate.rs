@@ -250,3 +250,66 @@ pub struct SimulationReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub series: Option<Series>,
 }
+
+/// Every number the coupled model's right-hand side reads, for a
+/// reference implementation in another language (the compiled-Python
+/// comparison in `benches/`): `feedopt simulate --scenario paper-coupled
+/// --model-json FILE`. The equations are `drive::model`'s; the units are
+/// in the names, SI throughout.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelNumbers {
+    pub mechanics: crate::drive::Mechanics,
+    pub motor: crate::motor::PmsmParams,
+    pub control: crate::motor::VectorControl,
+    /// `None`: no dead time.
+    pub dead_time: Option<crate::motor::DeadTime>,
+    pub pitch_radius_m: f64,
+    pub cos_alpha_n: f64,
+    pub mesh_damping_n_s_per_m: f64,
+    pub meshing_error: crate::gear::MeshingError,
+    /// Whether the meshing error is applied.
+    pub mesh_error: bool,
+    /// Mesh stiffness over one mesh period, sample m the mean over phases
+    /// [m/M, (m+1)/M), read by linear interpolation between sample centres.
+    pub stiffness_samples_n_per_m: Vec<f64>,
+    /// The mean stiffness, which the exponential integrator's linear part uses.
+    pub stiffness_mean_n_per_m: f64,
+    pub friction_n: f64,
+    pub motor_speed_rad_s: f64,
+    pub duration_s: f64,
+    pub record_hz: f64,
+    pub window_start_s: f64,
+    /// feedopt's own results for the run, to compare with.
+    pub te_rms_um: f64,
+    pub final_state: Vec<f64>,
+}
+
+impl ModelNumbers {
+    pub fn of(
+        model: &crate::drive::DriveModel,
+        sc: &crate::drive::CoupledScenario,
+        run: &crate::drive::CoupledRun,
+        scores: &crate::drive::CoupledScores,
+    ) -> Self {
+        ModelNumbers {
+            mechanics: model.drive.mechanics,
+            motor: model.drive.motor,
+            control: model.control,
+            dead_time: sc.dead_time_v.map(crate::motor::DeadTime::new),
+            pitch_radius_m: model.pitch_radius_m,
+            cos_alpha_n: model.cos_alpha_n,
+            mesh_damping_n_s_per_m: model.mesh_damping_n_s_per_m,
+            meshing_error: model.meshing_error,
+            mesh_error: sc.mesh_error,
+            stiffness_samples_n_per_m: model.curve.samples_n_per_m().to_vec(),
+            stiffness_mean_n_per_m: model.curve.mean_n_per_m,
+            friction_n: sc.friction_n,
+            motor_speed_rad_s: sc.motor_speed_rad_s,
+            duration_s: sc.duration_s,
+            record_hz: sc.record_hz,
+            window_start_s: sc.window_start_s,
+            te_rms_um: scores.te_rms_um,
+            final_state: run.final_state.iter().copied().collect(),
+        }
+    }
+}

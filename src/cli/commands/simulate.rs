@@ -11,7 +11,7 @@ use feedopt::drive::{
 use feedopt::gear::GearDesign;
 use feedopt::motor::{MotorAlone, RPM_PER_RAD_S};
 use feedopt::range::num;
-use feedopt::report::simulate::{coupled_report, motor_step_report};
+use feedopt::report::simulate::{coupled_report, motor_step_report, ModelNumbers};
 use feedopt::study::param::Param;
 use feedopt::study::ScenarioSpec;
 
@@ -23,6 +23,11 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
     let started = std::time::Instant::now();
     let (json, text, record) = match args.scenario {
         Scenario::MotorStep => {
+            if args.model_json.is_some() {
+                return Err(CliError::Usage(
+                    "--model-json: only the paper-coupled scenario has the drive's model".into(),
+                ));
+            }
             if args.revolutions.is_some() {
                 return Err(CliError::Usage(
                     "--revolutions: the motor-step test has no pinion; give --duration-s".into(),
@@ -101,6 +106,14 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
             }
             let run = simulate_coupled(&model, &sc)?;
             let scores = score_coupled(&model, &sc, &run);
+            if let Some(path) = &args.model_json {
+                let numbers = ModelNumbers::of(&model, &sc, &run, &scores);
+                let text = serde_json::to_string_pretty(&numbers).expect("numbers serialise");
+                std::fs::write(path, text).map_err(|e| CliError::Io {
+                    what: format!("--model-json {}", path.display()),
+                    source: e,
+                })?;
+            }
             let wall_ms = started.elapsed().as_secs_f64() * 1e3;
             let report = coupled_report(
                 &format!("preset {}", args.preset),
