@@ -35,7 +35,10 @@ impl StudyRow {
 pub struct TrialRow {
     pub number: i64,
     pub state: TrialState,
-    pub params: serde_json::Value,
+    /// The parameter values by name (the stored distributions are not
+    /// read back: a page of trials parsed them into JSON values for
+    /// nothing, a quarter of its cost).
+    pub params: Params,
     pub metrics: Option<Metrics>,
     pub error: Option<String>,
     pub wall_ms: Option<f64>,
@@ -44,7 +47,7 @@ pub struct TrialRow {
 impl TrialRow {
     /// The parameter values by name (without their stored distributions).
     pub fn values(&self) -> Params {
-        values_of(&self.params)
+        self.params.clone()
     }
 }
 
@@ -136,18 +139,20 @@ pub struct TrialAttempts {
 
 /// The trial parameters as stored: {"name": {"value": v, "distribution": ...}}.
 pub(super) fn stored_params(text: &str) -> Result<Params, StoreError> {
-    Ok(values_of(&serde_json::from_str(text)?))
+    Ok(values_of(text)?)
 }
 
-fn values_of(stored: &serde_json::Value) -> Params {
-    stored
-        .as_object()
-        .map(|m| {
-            m.iter()
-                .filter_map(|(k, v)| v["value"].as_f64().map(|x| (k.clone(), x)))
-                .collect()
-        })
-        .unwrap_or_default()
+/// One stored parameter, of which only the value is read back (serde
+/// skips the distribution without building it).
+#[derive(serde::Deserialize)]
+struct StoredValue {
+    value: f64,
+}
+
+/// The values of stored parameters (`{"name": {"value": v, ...}}`).
+fn values_of(stored: &str) -> Result<Params, serde_json::Error> {
+    let map: std::collections::BTreeMap<String, StoredValue> = serde_json::from_str(stored)?;
+    Ok(map.into_iter().map(|(k, v)| (k, v.value)).collect())
 }
 
 /// A trial from `SELECT number, state, params, metrics, error, wall_ms`.
@@ -159,7 +164,7 @@ macro_rules! trial_row {
         Ok::<_, StoreError>(TrialRow {
             number: r.try_get(0)?,
             state: trial_state(r.try_get(1)?)?,
-            params: serde_json::from_str(&params)?,
+            params: stored_params(&params)?,
             metrics: metrics.map(|m| serde_json::from_str(&m)).transpose()?,
             error: r.try_get(4)?,
             wall_ms: r.try_get(5)?,

@@ -294,7 +294,7 @@ mod tests {
         let t = |number: i64, state: TrialState, rms: f64, ms: f64| TrialRow {
             number,
             state,
-            params: serde_json::json!({}),
+            params: Default::default(),
             metrics: (state == TrialState::Done).then(|| {
                 [("te_rms_um".to_string(), rms), ("ms".to_string(), ms)]
                     .into_iter()

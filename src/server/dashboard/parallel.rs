@@ -646,13 +646,16 @@ mod tests {
     }
 
     fn trial(number: i64, state: TrialState, kp: f64, rms: f64, ms: f64) -> TrialRow {
-        let params = serde_json::json!({
-            "helix_deg": {"value": 12.0 + (number % 16) as f64},
-            "teeth": {"value": 20.0 + (number % 21) as f64},
-            "grade": {"value": 5.0 + (number % 3) as f64},
-            "speed_kp": {"value": kp},
-            "speed_ki": {"value": 5.0},
-        });
+        let params = [
+            ("helix_deg", 12.0 + (number % 16) as f64),
+            ("teeth", 20.0 + (number % 21) as f64),
+            ("grade", 5.0 + (number % 3) as f64),
+            ("speed_kp", kp),
+            ("speed_ki", 5.0),
+        ]
+        .iter()
+        .map(|(k, v)| (k.to_string(), *v))
+        .collect();
         let metrics: Option<Metrics> = (state == TrialState::Done).then(|| {
             [("te_rms_um", rms), ("ms", ms)]
                 .iter()
