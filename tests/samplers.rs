@@ -35,7 +35,10 @@ fn spec(kind: &str, trials: usize, objectives: usize, extra: &str) -> StudySpec 
     s
 }
 
-fn trials_of(store: &Store, id: i64) -> Vec<(Value, Option<feedopt::study::Metrics>)> {
+fn trials_of(
+    store: &Store,
+    id: i64,
+) -> Vec<(feedopt::study::Params, Option<feedopt::study::Metrics>)> {
     runtime().block_on(async {
         store
             .trials(id)
@@ -90,18 +93,14 @@ fn adaptive_studies_are_identical_on_1_and_2_threads() {
         );
         // Later batches are not the first batch's space-filling design
         // again: the sampler looked at the results.
-        let helix = |t: &(Value, Option<feedopt::study::Metrics>)| {
-            t.0["helix_deg"]["value"].as_f64().unwrap()
-        };
+        let helix =
+            |t: &(feedopt::study::Params, Option<feedopt::study::Metrics>)| t.0["helix_deg"];
         let late: Vec<f64> = ta[24..].iter().map(helix).collect();
         assert!(
             late.iter().all(|h| (12.0..=28.0).contains(h)),
             "{kind}: {late:?}"
         );
-        let grades: Vec<f64> = ta
-            .iter()
-            .map(|t| t.0["grade"]["value"].as_f64().unwrap())
-            .collect();
+        let grades: Vec<f64> = ta.iter().map(|t| t.0["grade"]).collect();
         assert!(
             grades.iter().all(|g| [5.0, 6.0, 7.0].contains(g)),
             "{kind}: {grades:?}"
