@@ -1,6 +1,7 @@
 //! Bench: the 10 s paper-coupled run (dead time on) on one core, time per
 //! simulated second, a 16-feed sweep on all cores, and the accuracy kept
-//! against a 1 us RK4 reference of the same model. Prints figures.
+//! against a 1 us RK4 reference of the same model, and the cost against
+//! simulated time from 1.5 to 100 s. Prints figures.
 //! Run: cargo bench --bench simulate
 
 use feedopt::analysis::Peak;
@@ -101,6 +102,32 @@ fn main() {
         println!(
             "  accel lines below 1 kHz (over 5 % of the largest): worst {:.3} % at {:.1} Hz",
             worst.1, worst.0
+        );
+    }
+
+    // Scale: the cost of a run against simulated time, 1 to 100 s (the
+    // fastest of 3 each, so that the machine's drift does not bend the
+    // line), simulation and scoring apart. Linear means a constant cost per
+    // simulated second.
+    println!("scale with simulated time (ETD2 100 us, dead time on, one core, fastest of 3):");
+    for duration_s in [1.5, 3.0, 10.0, 30.0, 100.0] {
+        let mut sc = base.clone();
+        sc.duration_s = duration_s;
+        sc.window_start_s = 1.0;
+        let (mut sim_ms, mut score_ms) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..3 {
+            let t0 = Instant::now();
+            let r = simulate_coupled(&model, &sc).expect("the paper drive is stable");
+            let t1 = Instant::now();
+            std::hint::black_box(score_coupled(&model, &sc, &r));
+            sim_ms = sim_ms.min((t1 - t0).as_secs_f64() * 1e3);
+            score_ms = score_ms.min(t1.elapsed().as_secs_f64() * 1e3);
+        }
+        println!(
+            "  {duration_s:>5} s: simulate {sim_ms:8.1} ms ({:.2} ms per simulated second), \
+             score {score_ms:7.1} ms ({:.2} ms per second of window)",
+            sim_ms / duration_s,
+            score_ms / (duration_s - sc.window_start_s)
         );
     }
 
