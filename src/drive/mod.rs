@@ -10,7 +10,9 @@ pub mod score;
 pub mod simulate;
 
 pub use params::{DriveModel, FeedDrive, Mechanics};
-pub use score::{characteristic, score_coupled, score_coupled_baseline, CoupledScores};
+pub use score::{
+    characteristic, score_coupled, score_coupled_baseline, score_trial, CoupledScores,
+};
 pub use simulate::{
     simulate_coupled, simulate_coupled_within, simulate_motor_step, CoupledRun, CoupledScenario,
     Method, MotorStepResult, MotorStepScenario, Record, SimError, MOTOR_SPEED_MAX_RAD_S,

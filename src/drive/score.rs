@@ -275,7 +275,26 @@ pub fn score_coupled(
     scenario: &CoupledScenario,
     run: &CoupledRun,
 ) -> CoupledScores {
-    score_with(model, scenario, run, false)
+    score_with(model, scenario, run, Scoring::Full)
+}
+
+/// [`score_coupled`] for a study's trial, which stores no motor-speed
+/// lines: the same scores but `speed_peaks` empty (the speed orders are
+/// fitted and kept; only the residual's spectrum, one FFT of the window,
+/// is not taken).
+pub fn score_trial(
+    model: &DriveModel,
+    scenario: &CoupledScenario,
+    run: &CoupledRun,
+) -> CoupledScores {
+    score_with(model, scenario, run, Scoring::Trial)
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Scoring {
+    Full,
+    Trial,
+    Baseline,
 }
 
 /// [`score_coupled`] as it was first written: each signal's orders one at
@@ -287,15 +306,16 @@ pub fn score_coupled_baseline(
     scenario: &CoupledScenario,
     run: &CoupledRun,
 ) -> CoupledScores {
-    score_with(model, scenario, run, true)
+    score_with(model, scenario, run, Scoring::Baseline)
 }
 
 fn score_with(
     model: &DriveModel,
     scenario: &CoupledScenario,
     run: &CoupledRun,
-    baseline: bool,
+    scoring: Scoring,
 ) -> CoupledScores {
+    let baseline = scoring == Scoring::Baseline;
     let rec = &run.record;
     let rate = rec.rate_hz();
     let steady_speed = SpeedProfile::new(
@@ -343,11 +363,11 @@ fn score_with(
     } else {
         Spectrum::of
     };
-    let (te_s, acc_s, speed_s) = (
-        spectrum(&te_rest, rate),
-        spectrum(&acc_rest, rate),
-        spectrum(&speed_rest, rate),
-    );
+    let (te_s, acc_s) = (spectrum(&te_rest, rate), spectrum(&acc_rest, rate));
+    let speed_peaks = match scoring {
+        Scoring::Trial => Vec::new(),
+        _ => lines(&speed_orders, &spectrum(&speed_rest, rate), 1e-3, 16),
+    };
     CoupledScores {
         final_displacement_mm: *rec.load_position_mm.last().unwrap_or(&0.0),
         te_mean_um: stats.mean,
@@ -355,7 +375,7 @@ fn score_with(
         te_pp_um: stats.peak_to_peak,
         te_peaks: lines(&te_orders, &te_s, 1e-4, 16),
         accel_peaks: lines(&accel_orders, &acc_s, 1e-3, 16),
-        speed_peaks: lines(&speed_orders, &speed_s, 1e-3, 16),
+        speed_peaks,
         te_orders,
         accel_orders,
         speed_orders,
@@ -370,6 +390,24 @@ fn score_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_trial_is_scored_as_the_full_run_less_its_speed_lines() {
+        let model = crate::drive::FeedDrive::paper().model().unwrap();
+        let mut scenario = CoupledScenario::paper();
+        scenario.duration_s = 5.0;
+        let run = crate::drive::simulate_coupled(&model, &scenario).unwrap();
+        let full = score_coupled(&model, &scenario, &run);
+        let trial = score_trial(&model, &scenario, &run);
+        assert!(!full.speed_peaks.is_empty() && trial.speed_peaks.is_empty());
+        let baseline = score_coupled_baseline(&model, &scenario, &run);
+        let without_speed_lines = CoupledScores {
+            speed_peaks: Vec::new(),
+            ..full.clone()
+        };
+        assert_eq!(format!("{trial:?}"), format!("{without_speed_lines:?}"));
+        assert_eq!(format!("{full:?}"), format!("{baseline:?}"));
+    }
 
     #[test]
     fn the_window_spans_whole_revolutions_after_the_start_up() {

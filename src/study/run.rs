@@ -6,7 +6,7 @@ use super::sampler::Params;
 use super::space::{ControllerSpace, StudySpec};
 use crate::analysis::{step_response, OrderLabel, OrderLine, Peak, Spectrum};
 use crate::budget::Budget;
-use crate::drive::{score_coupled, simulate_coupled_within, FeedDrive};
+use crate::drive::{score_trial, simulate_coupled_within, FeedDrive};
 use crate::gear::{GearDesign, GearSpec};
 use crate::motor::RPM_PER_RAD_S;
 use crate::tuning::{analyse, tune_within, PlantModel, SpeedPlant};
@@ -191,7 +191,7 @@ fn evaluate_inner(
         "simulation (propagators, integration, recording)",
         &mut since,
     );
-    let scores = score_coupled(&model, &scenario, &run);
+    let scores = score_trial(&model, &scenario, &run);
     phases.lap("scores (window, order fits, spectra)", &mut since);
     let rec = &run.record;
     // Start-up: overshoot and settling of the motor speed from rest to the command.
