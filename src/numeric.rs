@@ -285,6 +285,160 @@ pub fn phi_propagators(a: &DMatrix<f64>, h: f64) -> (DMatrix<f64>, DMatrix<f64>,
     (phi0, phi1, phi2)
 }
 
+/// The eigendecomposition of the symmetric d x d matrix `c` (CMA-ES's
+/// covariance, decomposed every generation or two) (column-major,
+/// d = `eigenvalues.len()`): `q` ends with the eigenvectors as columns,
+/// `eigenvalues` with the eigenvalues in the same order; `work` is a
+/// buffer of d (d + 3). The textbook method (Golub and Van Loan, "Matrix
+/// Computations", 4th ed., secs. 8.3.1 and 8.3.3): a Householder
+/// reduction to tridiagonal form, accumulated in `q`, then implicit
+/// symmetric QR steps with the Wilkinson shift, each a chase of Givens
+/// rotations down the tridiagonal (kept as its diagonal and subdiagonal),
+/// until every subdiagonal entry is below eps times its two diagonal
+/// neighbours. nalgebra's `SymmetricEigen` does the same, with
+/// allocations at every call (the tests compare the two). False if the
+/// iterations do not settle.
+pub fn symmetric_eigen(
+    c: &[f64],
+    q: &mut [f64],
+    eigenvalues: &mut [f64],
+    work: &mut [f64],
+) -> bool {
+    let n = eigenvalues.len();
+    let (t, rest) = work.split_at_mut(n * n);
+    let (v, rest) = rest.split_at_mut(n);
+    let (w, sub) = rest.split_at_mut(n);
+    // Column-major: entry (i, j) at j * n + i; t stays symmetric.
+    t.copy_from_slice(c);
+    q.fill(0.0);
+    (0..n).for_each(|i| q[i * n + i] = 1.0);
+    // Householder: zero column k below its subdiagonal with H = I - beta v
+    // v^T on rows and columns k + 1.., where v = x - alpha e_1 and
+    // alpha = -sign(x_1) |x|, x being that part of the column.
+    for k in 0..n.saturating_sub(2) {
+        let (lo, column) = (k + 1, &t[k * n..k * n + n]);
+        let tail = column[k + 2..].iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        if tail == 0.0 {
+            continue;
+        }
+        let norm = column[lo..].iter().map(|x| x * x).sum::<f64>().sqrt();
+        let x0 = column[lo];
+        let alpha = if x0 < 0.0 { norm } else { -norm };
+        v[lo..].copy_from_slice(&column[lo..]);
+        v[lo] = x0 - alpha;
+        let beta = 2.0 / v[lo..].iter().map(|x| x * x).sum::<f64>();
+        // p = beta T v, w = p - (beta / 2) (v^T p) v, T <- T - v w^T - w v^T.
+        w[lo..].fill(0.0);
+        for j in lo..n {
+            let vj = beta * v[j];
+            let column = &t[j * n + lo..j * n + n];
+            w[lo..]
+                .iter_mut()
+                .zip(column)
+                .for_each(|(wi, tij)| *wi += tij * vj);
+        }
+        let half = 0.5
+            * beta
+            * v[lo..]
+                .iter()
+                .zip(&w[lo..])
+                .map(|(a, b)| a * b)
+                .sum::<f64>();
+        for i in lo..n {
+            w[i] -= half * v[i];
+        }
+        for j in lo..n {
+            let (vj, wj) = (v[j], w[j]);
+            let column = &mut t[j * n + lo..j * n + n];
+            for ((tij, vi), wi) in column.iter_mut().zip(&v[lo..]).zip(&w[lo..]) {
+                *tij -= vi * wj + wi * vj;
+            }
+        }
+        t[k * n + lo] = alpha;
+        t[lo * n + k] = alpha;
+        for i in k + 2..n {
+            t[k * n + i] = 0.0;
+            t[i * n + k] = 0.0;
+        }
+        // q <- q H, a column at a time: q_r. -= beta (q_r. . v) v^T.
+        w.fill(0.0);
+        for j in lo..n {
+            let vj = v[j];
+            w.iter_mut()
+                .zip(&q[j * n..j * n + n])
+                .for_each(|(s, qrj)| *s += qrj * vj);
+        }
+        for j in lo..n {
+            let bvj = beta * v[j];
+            q[j * n..j * n + n]
+                .iter_mut()
+                .zip(w.iter())
+                .for_each(|(qrj, s)| *qrj -= s * bvj);
+        }
+    }
+    // The tridiagonal: the diagonal in `eigenvalues`, the subdiagonal in
+    // `sub` (sub[i] is entry (i + 1, i)).
+    let diag = eigenvalues;
+    for i in 0..n {
+        diag[i] = t[i * n + i];
+        if i + 1 < n {
+            sub[i] = t[i * n + i + 1];
+        }
+    }
+    let small = |diag: &[f64], sub: &[f64], i: usize| {
+        sub[i].abs() <= f64::EPSILON * (diag[i].abs() + diag[i + 1].abs())
+    };
+    let (mut m, mut steps) = (n.saturating_sub(1), 0);
+    while m > 0 {
+        if small(diag, sub, m - 1) {
+            sub[m - 1] = 0.0;
+            m -= 1;
+            continue;
+        }
+        steps += 1;
+        if steps > 30 * n {
+            return false;
+        }
+        let mut l = m - 1;
+        while l > 0 && !small(diag, sub, l - 1) {
+            l -= 1;
+        }
+        // The Wilkinson shift: the eigenvalue of the trailing 2 x 2 block
+        // nearer its last diagonal entry.
+        let delta = 0.5 * (diag[m - 1] - diag[m]);
+        let e2 = sub[m - 1] * sub[m - 1];
+        let root = (delta * delta + e2).sqrt();
+        let mu = diag[m] - e2 / (delta + if delta < 0.0 { -root } else { root });
+        // The chase: the rotation G of rows and columns k, k + 1 with
+        // G^T (x, z) = (r, 0), x and z being entries (k, k - 1) and
+        // (k + 1, k - 1), the latter the bulge (at k = l, the shifted
+        // first column), so that G^T T G moves the bulge to (k + 2, k).
+        let (mut x, mut z) = (diag[l] - mu, sub[l]);
+        for k in l..m {
+            // (No overflow: C's entries are far below 1e150.)
+            let r = (x * x + z * z).sqrt();
+            let (cos, sin) = if r == 0.0 { (1.0, 0.0) } else { (x / r, z / r) };
+            if k > l {
+                sub[k - 1] = r;
+            }
+            let (p, e, s) = (diag[k], sub[k], diag[k + 1]);
+            diag[k] = cos * cos * p + 2.0 * cos * sin * e + sin * sin * s;
+            diag[k + 1] = sin * sin * p - 2.0 * cos * sin * e + cos * cos * s;
+            sub[k] = cos * sin * (s - p) + (cos * cos - sin * sin) * e;
+            if k + 1 < m {
+                z = sin * sub[k + 1];
+                sub[k + 1] *= cos;
+                x = sub[k];
+            }
+            let (qk, qk1) = q[k * n..k * n + 2 * n].split_at_mut(n);
+            for (a, b) in qk.iter_mut().zip(qk1.iter_mut()) {
+                (*a, *b) = (cos * *a + sin * *b, cos * *b - sin * *a);
+            }
+        }
+    }
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -372,5 +526,63 @@ mod tests {
     fn simpson_is_exact_for_cubics() {
         let got = simpson(1.0, 3.0, 2, |x| x * x * x);
         assert!((got - 20.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_eigendecomposition_matches_nalgebra() {
+        // splitmix64 and Box-Muller: normal draws for the test matrices.
+        let mut state = 8u64;
+        let mut uniform = move || {
+            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut normal = move || {
+            let (u1, u2) = (uniform().max(1e-300), uniform());
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        };
+        for case in 0..300 {
+            let n = 1 + case % 9;
+            // A random covariance-like matrix, some with repeated or tiny
+            // eigenvalues and some diagonal.
+            let g: Vec<f64> = (0..n * n).map(|_| normal()).collect();
+            let mut c = DMatrix::from_fn(n, n, |i, j| {
+                (0..n).map(|k| g[i * n + k] * g[j * n + k]).sum::<f64>()
+            });
+            match case % 4 {
+                1 => c = DMatrix::identity(n, n) * 2.5,
+                2 => c = DMatrix::from_diagonal(&c.diagonal()),
+                3 => c += DMatrix::identity(n, n) * 1e6,
+                _ => {}
+            }
+            let (mut q, mut e, mut t) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; n * (n + 3)]);
+            assert!(
+                symmetric_eigen(c.as_slice(), &mut q, &mut e, &mut t),
+                "case {case}"
+            );
+            let q = DMatrix::from_column_slice(n, n, &q);
+            let rebuilt = &q
+                * DMatrix::from_diagonal(&nalgebra::DVector::from_vec(e.clone()))
+                * q.transpose();
+            let scale = c.abs().max();
+            assert!((&rebuilt - &c).abs().max() <= 1e-13 * scale, "case {case}");
+            assert!((q.transpose() * &q - DMatrix::identity(n, n)).abs().max() <= 1e-13);
+            let mut ours = e.clone();
+            let mut theirs: Vec<f64> = nalgebra::SymmetricEigen::new(c.clone())
+                .eigenvalues
+                .iter()
+                .copied()
+                .collect();
+            ours.sort_by(f64::total_cmp);
+            theirs.sort_by(f64::total_cmp);
+            for (a, b) in ours.iter().zip(&theirs) {
+                assert!(
+                    (a - b).abs() <= 1e-13 * scale,
+                    "case {case}: {ours:?} {theirs:?}"
+                );
+            }
+        }
     }
 }

@@ -579,6 +579,23 @@ mod tests {
         Order { label, k, hz }
     }
 
+    /// The fit of tones (amplitude, Hz, phase) as resonance orders over n
+    /// samples from `start_s`, no base period.
+    fn fit_of_tones(tones: &[(f64, f64, f64)], start_s: f64, n: usize, rate: f64) -> OrderFit {
+        let orders: Vec<Order> = tones
+            .iter()
+            .enumerate()
+            .map(|(k, t)| order(OrderLabel::Resonance, k as u32 + 1, t.1))
+            .collect();
+        let window = Window {
+            start_s,
+            samples: n,
+            rate_hz: rate,
+            whole_periods_of: None,
+        };
+        OrderFit::new(window, &orders)
+    }
+
     #[test]
     fn several_signals_and_orders_at_once_equal_one_at_a_time_to_the_bit() {
         let mut rng = Rng::new(11);
@@ -595,18 +612,7 @@ mod tests {
                     )
                 })
                 .collect();
-            let orders: Vec<Order> = tones
-                .iter()
-                .enumerate()
-                .map(|(k, t)| order(OrderLabel::Resonance, k as u32 + 1, t.1))
-                .collect();
-            let window = Window {
-                start_s: 1.3,
-                samples: n,
-                rate_hz: rate,
-                whole_periods_of: None,
-            };
-            let fit = OrderFit::new(window, &orders);
+            let fit = fit_of_tones(&tones, 1.3, n, rate);
             let signals: Vec<Vec<f64>> = (0..3)
                 .map(|s| tone_signal(rate, n, 1.3, &tones, 0.1 * s as f64, 0.3, &mut rng))
                 .collect();
@@ -669,18 +675,7 @@ mod tests {
                     )
                 })
                 .collect();
-            let orders: Vec<Order> = tones
-                .iter()
-                .enumerate()
-                .map(|(k, t)| order(OrderLabel::Resonance, k as u32 + 1, t.1))
-                .collect();
-            let window = Window {
-                start_s: 1.0,
-                samples: n,
-                rate_hz: rate,
-                whole_periods_of: None,
-            };
-            let fit = OrderFit::new(window, &orders);
+            let fit = fit_of_tones(&tones, 1.0, n, rate);
             for noise in [0.0, 0.5] {
                 let x = tone_signal(rate, n, 1.0, &tones, 3.0, noise, &mut rng);
                 for (line, tone) in fit.lines(&x).iter().zip(&tones) {

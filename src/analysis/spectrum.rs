@@ -38,6 +38,13 @@ struct Plans {
 const PLANS_KEPT: usize = 8;
 
 impl Plans {
+    fn new() -> Self {
+        Plans {
+            planner: FftPlanner::new(),
+            by_length: Vec::new(),
+        }
+    }
+
     fn of(&mut self, n: usize) -> &mut Plan {
         if let Some(k) = self.by_length.iter().position(|(len, _)| *len == n) {
             return &mut self.by_length[k].1;
@@ -62,10 +69,7 @@ impl Plans {
 }
 
 thread_local! {
-    static PLANS: RefCell<Plans> = RefCell::new(Plans {
-        planner: FftPlanner::new(),
-        by_length: Vec::new(),
-    });
+    static PLANS: RefCell<Plans> = RefCell::new(Plans::new());
 }
 
 /// A one-sided amplitude spectrum.
@@ -78,8 +82,20 @@ pub struct Spectrum {
 }
 
 impl Spectrum {
-    /// The spectrum of `signal` sampled at `sample_rate_hz`.
+    /// The spectrum of `signal` sampled at `sample_rate_hz`, with this
+    /// thread's plans.
     pub fn of(signal: &[f64], sample_rate_hz: f64) -> Self {
+        PLANS.with(|plans| Self::planned(&mut plans.borrow_mut(), signal, sample_rate_hz))
+    }
+
+    /// [`Spectrum::of`] with a plan and a window made for this call alone,
+    /// as it was first written: the baseline the trial bench times beside
+    /// it (the same numbers).
+    pub fn of_unplanned(signal: &[f64], sample_rate_hz: f64) -> Self {
+        Self::planned(&mut Plans::new(), signal, sample_rate_hz)
+    }
+
+    fn planned(plans: &mut Plans, signal: &[f64], sample_rate_hz: f64) -> Self {
         let n = signal.len();
         if n < 4 {
             return Self {
@@ -88,50 +104,22 @@ impl Spectrum {
             };
         }
         let mean = signal.iter().sum::<f64>() / n as f64;
-        let amplitudes = PLANS.with(|plans| {
-            let mut plans = plans.borrow_mut();
-            let plan = plans.of(n);
-            let mut buf: Vec<Complex<f64>> = signal
-                .iter()
-                .zip(&plan.window)
-                .map(|(x, w)| Complex::new((x - mean) * w, 0.0))
-                .collect();
-            let Plan {
-                fft, scratch, gain, ..
-            } = plan;
-            fft.process_with_scratch(&mut buf, scratch);
-            let half = n / 2 + 1;
-            buf[..half].iter().map(|c| c.norm() / *gain).collect()
-        });
-        Self {
-            resolution_hz: sample_rate_hz / n as f64,
-            amplitudes,
-        }
-    }
-
-    /// [`Spectrum::of`] with a plan and a window made for this call alone,
-    /// as it was first written: the baseline the trial bench times beside
-    /// it (the same numbers).
-    pub fn of_unplanned(signal: &[f64], sample_rate_hz: f64) -> Self {
-        let n = signal.len();
-        if n < 4 {
-            return Self::of(signal, sample_rate_hz);
-        }
-        let mean = signal.iter().sum::<f64>() / n as f64;
-        let window: Vec<f64> = (0..n)
-            .map(|k| 0.5 - 0.5 * (2.0 * PI * k as f64 / n as f64).cos())
-            .collect();
-        let gain = window.iter().sum::<f64>() / 2.0;
+        let Plan {
+            fft,
+            scratch,
+            window,
+            gain,
+        } = plans.of(n);
         let mut buf: Vec<Complex<f64>> = signal
             .iter()
-            .zip(&window)
+            .zip(window.iter())
             .map(|(x, w)| Complex::new((x - mean) * w, 0.0))
             .collect();
-        FftPlanner::new().plan_fft_forward(n).process(&mut buf);
+        fft.process_with_scratch(&mut buf, scratch);
         let half = n / 2 + 1;
         Self {
             resolution_hz: sample_rate_hz / n as f64,
-            amplitudes: buf[..half].iter().map(|c| c.norm() / gain).collect(),
+            amplitudes: buf[..half].iter().map(|c| c.norm() / *gain).collect(),
         }
     }
 

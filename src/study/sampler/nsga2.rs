@@ -120,6 +120,12 @@ struct Member {
 }
 
 impl Nsga2 {
+    /// The replay's key in the [`MEMO`]: its parents depend on the
+    /// population size alone (besides the history's outcomes).
+    fn memo_key(&self) -> u64 {
+        memo::key(&(self.population.max(2), "nsga2 parents"))
+    }
+
     /// The current parent population by the replay (see the module's
     /// comment); `None` while generation 0 is incomplete.
     fn parents(&self, history: &[Observed]) -> Option<Vec<Member>> {
@@ -130,7 +136,7 @@ impl Nsga2 {
         let table = Table::new(history);
         // P_0 is the selection from generation 0 alone (it keeps all);
         // or the parents after the generations an earlier call replayed.
-        let key = memo::key(&(pop, "nsga2 parents"));
+        let key = self.memo_key();
         let (mut parents, first, from) = match MEMO.get(key, history) {
             Some(r) => (r.state, r.consumed, Some(r.digest)),
             None => (Vec::with_capacity(pop), 0, None),
@@ -1045,7 +1051,7 @@ mod tests {
         let (space, s) = (Problem::Zdt1.space(), Nsga2::default());
         let mut resumed = 0;
         for k in (0..h.len()).step_by(23) {
-            let warm = MEMO.get(memo::key(&(s.population, "nsga2 parents")), &h[..k]);
+            let warm = MEMO.get(s.memo_key(), &h[..k]);
             resumed += usize::from(warm.is_some_and(|r| r.consumed > s.population));
             let a = s.suggest(&space, &h[..k], 8, &mut Rng::new(k as u64));
             MEMO.clear();

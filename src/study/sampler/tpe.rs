@@ -326,16 +326,25 @@ fn pareto_best<'a>(
         }
         front.sort_unstable();
         pool.retain(|i| front.binary_search(i).is_err());
-        let room = k - chosen.len();
-        if front.len() > room {
-            let distance = crowding(&front, objectives);
-            let mut order: Vec<usize> = (0..front.len()).collect();
-            order.sort_by(|&a, &b| distance[b].total_cmp(&distance[a]).then(a.cmp(&b)));
-            front = order[..room].iter().map(|&a| front[a]).collect();
-        }
-        chosen.extend(front);
+        chosen.extend(least_crowded(front, k - chosen.len(), objectives));
     }
     chosen
+}
+
+/// A front (trial indices, ascending) whole when it fits in `room`, else
+/// its `room` members of largest crowding distance (ties: the earlier).
+fn least_crowded<'a>(
+    front: Vec<usize>,
+    room: usize,
+    objectives: &dyn Fn(usize) -> &'a [f64],
+) -> Vec<usize> {
+    if front.len() <= room {
+        return front;
+    }
+    let distance = crowding(&front, objectives);
+    let mut order: Vec<usize> = (0..front.len()).collect();
+    order.sort_by(|&a, &b| distance[b].total_cmp(&distance[a]).then(a.cmp(&b)));
+    order[..room].iter().map(|&a| front[a]).collect()
 }
 
 /// (f1, f2, trial) of a trial with two finite objectives.
@@ -387,14 +396,7 @@ fn pareto_best_2d<'a>(
         }
         let mut front: Vec<usize> = front.iter().map(|p| p.2).collect();
         front.sort_unstable();
-        let room = k - chosen.len();
-        if front.len() > room {
-            let distance = crowding(&front, objectives);
-            let mut order: Vec<usize> = (0..front.len()).collect();
-            order.sort_by(|&a, &b| distance[b].total_cmp(&distance[a]).then(a.cmp(&b)));
-            front = order[..room].iter().map(|&a| front[a]).collect();
-        }
-        chosen.extend(front);
+        chosen.extend(least_crowded(front, k - chosen.len(), objectives));
     }
     chosen
 }
