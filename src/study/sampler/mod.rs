@@ -11,6 +11,7 @@ pub mod memo;
 pub mod nsga2;
 pub mod problems;
 pub mod tpe;
+mod tpe_split;
 
 use super::space::{Param, SamplerKind, StudySpec};
 use std::collections::BTreeMap;
