@@ -85,7 +85,7 @@
 //! prints the cost at 10 000 trials).
 
 use super::adaptive::{Dim, Observed, Sampler, Space};
-use super::tpe_split::good_group;
+use super::tpe_split::{good_group, MAX_GOOD};
 #[cfg(test)]
 use super::tpe_split::{pareto_best, pareto_best_2d};
 use super::Rng;
@@ -123,8 +123,6 @@ impl Default for Tpe {
     }
 }
 
-/// The largest good group, and how many of the latest bad trials weigh 1.
-const MAX_GOOD: usize = 25;
 /// The most kernels g keeps from the history (see [`thin`]) in up to 8
 /// dimensions; in more, g keeps `MAX_BAD * 8 / D` (at least 64), so that
 /// kernels times dimensions, which a suggestion's cost follows, stay
@@ -135,10 +133,7 @@ const MIN_BANDWIDTH: f64 = 0.01;
 const PRIOR_WEIGHT: f64 = 1.0;
 const LN_SQRT_TAU: f64 = 0.918_938_533_204_672_8;
 
-/// The good group's size among n completed trials.
-pub fn gamma(n: usize) -> usize {
-    n.div_ceil(10).min(MAX_GOOD)
-}
+pub use super::tpe_split::gamma;
 
 impl Sampler for Tpe {
     fn suggest(

@@ -6,7 +6,14 @@
 //! over a filtered pool (see [`pareto_best_2d`]).
 
 use super::adaptive::{dominates, Observed};
-use super::tpe::gamma;
+
+/// The largest good group, and how many of the latest bad trials weigh 1.
+pub(super) const MAX_GOOD: usize = 25;
+
+/// The good group's size among n completed trials.
+pub fn gamma(n: usize) -> usize {
+    n.div_ceil(10).min(MAX_GOOD)
+}
 
 /// The good group: indices into `trials`, ascending.
 pub(super) fn good_group(trials: &[&Observed]) -> Vec<usize> {
