@@ -9,9 +9,9 @@
 //! benches/samplers.sh` runs both). Also printed: the cost of one
 //! suggestion with 10 000 finished trials, and the batch-size trade-off.
 //!
-//! Run: cargo bench --bench samplers   (TRIALS=, SEEDS=, PROBLEMS=a,b, SAMPLERS=a,b to narrow)
+//! Run: cargo bench --bench samplers   (TRIALS=, SEEDS=, SEED0=, PROBLEMS=a,b, SAMPLERS=a,b to narrow)
 
-use feedopt::study::ask::{batch_seed, sampler, Shape, Varying};
+use feedopt::study::ask::{batch_len, batch_seed, sampler, Shape, Varying};
 use feedopt::study::sampler::adaptive::{Observed, Sampler, Space};
 use feedopt::study::sampler::gp::{self, Fantasy, Gp};
 use feedopt::study::sampler::problems::Problem;
@@ -117,7 +117,10 @@ fn lhs(space: &Space, n: usize, rng: &mut Rng) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// One run: `trials` trials of `kind` in batches of `batch`.
+/// One run: `trials` trials of `kind` in batches of `batch`, the first
+/// batch sized as a study sizes it (`batch_len`: the start-up alone when
+/// it is smaller); `kind` "auto-full" is `auto` with a whole first batch
+/// (the rule before), for the trade-off table.
 fn run(target: &Target, kind: &str, seed: u64, trials: usize, batch: usize) -> (Vec<Value>, f64) {
     let space = target.space();
     let mut history: Vec<Observed> = Vec::new();
@@ -156,9 +159,10 @@ fn run(target: &Target, kind: &str, seed: u64, trials: usize, batch: usize) -> (
     } else {
         sampler(k, shape, seed)
     };
+    let startup = if kind == "auto-full" { 0 } else { s.startup() };
     let mut b = 0u64;
     while history.len() < trials {
-        let n = batch.min(trials - history.len());
+        let n = batch_len(batch, startup, b).min(trials - history.len());
         let points = match &up_front {
             Some(all) => all[history.len()..history.len() + n].to_vec(),
             None => {
@@ -192,6 +196,9 @@ fn env_usize(name: &str, default: usize) -> usize {
 fn main() {
     let trials = env_usize("TRIALS", 160);
     let seeds = env_usize("SEEDS", 10) as u64;
+    // The first seed: the default runs seeds 0..SEEDS; SEED0=10 runs others
+    // than those the defaults were chosen on (a held-out check).
+    let seed0 = env_usize("SEED0", 0) as u64;
     let mut targets: Vec<Target> = Problem::ALL.iter().map(|p| Target::Problem(*p)).collect();
     targets.push(Target::Spec("gear-pi", spec("gear-pi-study.json")));
     targets.push(Target::Spec("te-cost", spec("te-cost-study.json")));
@@ -232,6 +239,7 @@ fn main() {
                     } else {
                         0.0
                     },
+                    margins: Vec::new(),
                 }
             })
             .collect();
@@ -278,7 +286,7 @@ fn main() {
                 continue;
             }
             let t = Instant::now();
-            let results: Vec<(u64, Vec<Value>, f64)> = (0..seeds)
+            let results: Vec<(u64, Vec<Value>, f64)> = (seed0..seed0 + seeds)
                 .into_par_iter()
                 .map(|seed| {
                     let (tr, s) = run(target, kind, seed, trials, DEFAULT_BATCH);
@@ -317,6 +325,7 @@ fn main() {
             (4, "auto"),
             (8, "auto"),
             (16, "auto"),
+            (8, "auto-full"),
             (8, "gp-liar"),
             (16, "gp-liar"),
         ];

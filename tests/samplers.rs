@@ -68,8 +68,11 @@ fn adaptive_studies_are_identical_on_1_and_2_threads() {
         let (one, two, store) = rt.block_on(async {
             let store = Store::open(&url).await.unwrap();
             // The study is created with its first batch only.
+            // auto's GP draws d + 2 = 6 start-up trials, and its first
+            // batch holds those alone; the others start with a whole batch.
             let first = sample(&s);
-            assert_eq!(first.len(), 8, "{kind}: the first batch");
+            let first_len = if kind == "auto" { 6 } else { 8 };
+            assert_eq!(first.len(), first_len, "{kind}: the first batch");
             let a = store.create_study(&s, &first).await.unwrap();
             let b = store.create_study(&s, &first).await.unwrap();
             let ra = runner::run_study(&store, a, 1, |_| {}).await.unwrap();
@@ -85,7 +88,7 @@ fn adaptive_studies_are_identical_on_1_and_2_threads() {
         assert_eq!(
             ta.len(),
             36,
-            "{kind}: the budget, in batches of 8, 8, 8, 8, 4"
+            "{kind}: the budget, in batches of 8, 8, 8, 8, 4 (auto: 6, 8, 8, 8, 6)"
         );
         assert_eq!(
             ta, tb,

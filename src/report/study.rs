@@ -37,7 +37,8 @@ pub struct Summary {
 }
 
 /// A spec's sampler as users read it: its kind, and for `auto` the kind it
-/// runs, with the batch for adaptive ones: `auto (gp), batches of 8`.
+/// runs, with the batch for adaptive ones: `tpe, batches of 8`,
+/// `auto (gp), batches of 8 (the first of 6, the start-up)`.
 pub fn sampler_label(spec: &StudySpec) -> String {
     use crate::study::ask::{describe, Shape, Varying};
     let kind = spec.sampler.kind;
@@ -51,7 +52,13 @@ pub fn sampler_label(spec: &StudySpec) -> String {
         }
         k => k.as_str().to_string(),
     };
-    format!("{name}, batches of {}", spec.sampler.batch_size())
+    let batch = spec.sampler.batch_size();
+    let first = crate::study::ask::first_batch_len(spec);
+    if first < batch {
+        format!("{name}, batches of {batch} (the first of {first}, the start-up)")
+    } else {
+        format!("{name}, batches of {batch}")
+    }
 }
 
 /// The best feasible trial on the first objective: its parameter values by
@@ -121,7 +128,8 @@ pub struct StudyView {
     pub created_at: f64,
     pub started_at: Option<f64>,
     pub finished_at: Option<f64>,
-    /// The sampler: `lhs`, `tpe, batches of 8`, `auto (gp), batches of 8`.
+    /// The sampler: `lhs`, `tpe, batches of 8`, `auto (gp), batches of 8
+    /// (the first of 6, the start-up)`.
     pub sampler: String,
     /// Why the study stopped before its budget (`null` when it did not).
     pub stop_reason: Option<String>,

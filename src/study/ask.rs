@@ -2,7 +2,9 @@
 //! adaptive sampler, the next batch from the results of all earlier ones.
 //!
 //! Determinism in parallel: an adaptive study is a sequence of batches of
-//! a fixed size (`sampler.batch`, default 8). Batch b is drawn from the
+//! a fixed size (`sampler.batch`, default 8; the first holds only the
+//! sampler's start-up trials when they are fewer, see [`batch_len`]).
+//! Batch b is drawn from the
 //! seed, b and the finished trials of batches 0..b in trial-number order,
 //! and it is created only when every earlier trial has finished. Threads,
 //! workers and restarts change when a batch is drawn, never what it holds:
@@ -17,7 +19,7 @@
 //! categorical parameter, TPE (multivariate, constant liar) after 10. The
 //! rule and its measurements are in the README ("Samplers").
 
-use super::pareto::{objectives, violation};
+use super::pareto::{margins, objectives, violation};
 use super::run::Metrics;
 use super::sampler::adaptive::{constrained_dominates, Dim, Observed, Sampler, Space};
 use super::sampler::{cmaes::Cmaes, draw, gp::Gp, nsga2::Nsga2, tpe::Tpe, Params, Rng};
@@ -85,6 +87,10 @@ impl Varying {
         Observed {
             x,
             violation: metrics.map_or(0.0, |m| violation(spec, m)),
+            margins: match (&values, metrics) {
+                (Some(_), Some(m)) => margins(spec, m),
+                _ => Vec::new(),
+            },
             values,
         }
     }
@@ -155,6 +161,10 @@ struct Auto {
 }
 
 impl Sampler for Auto {
+    fn startup(&self) -> usize {
+        self.gp.startup
+    }
+
     fn suggest(
         &self,
         space: &Space,
@@ -194,6 +204,32 @@ pub fn sampler(kind: SamplerKind, shape: Shape, seed: u64) -> Box<dyn Sampler + 
         }),
         _ => Box::new(tpe),
     }
+}
+
+/// The number of trials in batch b of a study in batches of `batch`
+/// whose sampler draws `startup` space-filling trials first: the first
+/// batch holds only the start-up when it is smaller than a batch, every
+/// later one `batch`. A start-up trial never reads a result, so more of
+/// them in the first batch only delay the first look (README, "Batch
+/// trade-off": `auto-full`). A function of the spec alone, so the
+/// determinism in parallel is kept.
+pub fn batch_len(batch: usize, startup: usize, b: u64) -> usize {
+    if b == 0 && startup > 0 {
+        startup.min(batch)
+    } else {
+        batch
+    }
+}
+
+/// The size of a study's first batch (its budget permitting).
+pub fn first_batch_len(spec: &StudySpec) -> usize {
+    let v = Varying::of(spec);
+    let s = sampler(
+        spec.sampler.kind,
+        Shape::of(spec, &v.space),
+        spec.sampler.seed,
+    );
+    batch_len(spec.sampler.batch_size(), s.startup(), 0)
 }
 
 /// The seed of batch b: the study's seed and b through splitmix64, so
@@ -248,18 +284,18 @@ pub fn next_batch(spec: &StudySpec, history: &[Observed], batch: u64) -> Next {
     if let Some(reason) = early_stop(spec, history) {
         return Next::Stop(reason);
     }
-    let n = spec.sampler.batch_size().min(budget - history.len());
     let v = Varying::of(spec);
+    let s = sampler(
+        spec.sampler.kind,
+        Shape::of(spec, &v.space),
+        spec.sampler.seed,
+    );
+    let n = batch_len(spec.sampler.batch_size(), s.startup(), batch).min(budget - history.len());
     let mut rng = Rng::new(batch_seed(spec.sampler.seed, batch));
     let points = if v.space.dims.is_empty() {
         vec![Vec::new(); n]
     } else {
-        sampler(
-            spec.sampler.kind,
-            Shape::of(spec, &v.space),
-            spec.sampler.seed,
-        )
-        .suggest(&v.space, history, n, &mut rng)
+        s.suggest(&v.space, history, n, &mut rng)
     };
     Next::Batch(
         points
@@ -319,6 +355,7 @@ mod tests {
             x: vec![],
             values: Some(vec![v]),
             violation,
+            margins: Vec::new(),
         }
     }
 
@@ -336,6 +373,7 @@ mod tests {
             x: vec![],
             values: Some(vec![a, b]),
             violation: 0.0,
+            margins: Vec::new(),
         };
         // (1, 3) then (3, 1) both join the front; (2, 2) too; (3, 3) does not.
         let h = [two(1.0, 3.0), two(3.0, 1.0), two(2.0, 2.0), two(3.0, 3.0)];

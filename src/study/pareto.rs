@@ -11,12 +11,46 @@ pub fn violation(spec: &StudySpec, m: &Metrics) -> f64 {
     spec.constraints
         .iter()
         .map(|c| {
-            let v = m.get(&c.metric).copied().unwrap_or(f64::INFINITY);
+            // A missing or NaN metric cannot be shown to hold: infeasible
+            // (an infinite value, e.g. a gain margin, compares as such).
+            let v = m.get(&c.metric).copied().unwrap_or(f64::NAN);
+            if v.is_nan() {
+                return f64::INFINITY;
+            }
             let over = c.max.map_or(0.0, |max| (v - max).max(0.0));
             let under = c.min.map_or(0.0, |min| (min - v).max(0.0));
             over + under
         })
         .sum()
+}
+
+/// Each constraint's signed margin, in the spec's order: for an upper
+/// bound ln(value / max) when both are positive (scale-free, and the tail
+/// of a quantity such as M_s compressed), else value - max; for a lower
+/// bound the same with min and value swapped; the larger of the two for
+/// both. <= 0 exactly where the constraint holds; infinite when the
+/// metric is missing or NaN, as the violation is. What the GP models (`sampler::gp`); the total
+/// violation stays [`violation`].
+pub fn margins(spec: &StudySpec, m: &Metrics) -> Vec<f64> {
+    spec.constraints
+        .iter()
+        .map(|c| {
+            let v = m.get(&c.metric).copied().unwrap_or(f64::NAN);
+            if v.is_nan() {
+                return f64::INFINITY;
+            }
+            let gap = |hi: f64, lo: f64| {
+                if hi > 0.0 && lo > 0.0 {
+                    (hi / lo).ln()
+                } else {
+                    hi - lo
+                }
+            };
+            let over = c.max.map_or(f64::NEG_INFINITY, |max| gap(v, max));
+            let under = c.min.map_or(f64::NEG_INFINITY, |min| gap(min, v));
+            over.max(under)
+        })
+        .collect()
 }
 
 /// Objective vector, every component to be minimised.
@@ -162,5 +196,41 @@ mod tests {
             vec![2.0, 2.0, 3.0],
         ];
         assert_eq!(non_dominated(&pts), vec![0, 1]);
+    }
+
+    #[test]
+    fn margins_are_signed_log_ratios_or_differences_and_agree_with_the_violation() {
+        let spec: StudySpec = serde_json::from_str(
+            r#"{"name":"p","objectives":[{"metric":"te_rms_um","direction":"min"}],
+                "constraints":[{"metric":"ms","max":1.6},{"metric":"phase_margin_deg","min":45},
+                               {"metric":"te_mean_um","min":-1,"max":1}],
+                "sampler":{"kind":"random","trials":1}}"#,
+        )
+        .unwrap();
+        let m = |ms: f64, pm: f64, mean: f64| -> Metrics {
+            [("ms", ms), ("phase_margin_deg", pm), ("te_mean_um", mean)]
+                .iter()
+                .map(|(k, v)| (k.to_string(), *v))
+                .collect()
+        };
+        let inside = margins(&spec, &m(1.2, 60.0, 0.5));
+        assert!((inside[0] - (1.2f64 / 1.6).ln()).abs() < 1e-15);
+        assert!((inside[1] - (45.0f64 / 60.0).ln()).abs() < 1e-15);
+        // Two bounds: the nearer side, 0.5 of 1 (a log ratio), not 1.5
+        // above -1 (a difference: -1 is not positive).
+        assert!((inside[2] - 0.5f64.ln()).abs() < 1e-15);
+        assert_eq!(violation(&spec, &m(1.2, 60.0, 0.5)), 0.0);
+        let outside = margins(&spec, &m(3.2, 30.0, -1.5));
+        assert!((outside[0] - 2f64.ln()).abs() < 1e-15 && outside[1] > 0.0);
+        assert!((outside[2] - 0.5).abs() < 1e-15);
+        assert!(violation(&spec, &m(3.2, 30.0, -1.5)) > 0.0);
+        // A missing metric is infeasible on either side, in both measures.
+        let missing: Metrics = Metrics::new();
+        assert!(margins(&spec, &missing).iter().all(|v| *v == f64::INFINITY));
+        assert_eq!(violation(&spec, &missing), f64::INFINITY);
+        let mut no_margin = m(1.2, f64::NAN, 0.5);
+        assert_eq!(violation(&spec, &no_margin), f64::INFINITY);
+        no_margin.insert("phase_margin_deg".into(), f64::INFINITY);
+        assert_eq!(violation(&spec, &no_margin), 0.0);
     }
 }

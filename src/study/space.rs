@@ -170,7 +170,9 @@ pub struct SamplerSpec {
     pub seed: u64,
     /// Adaptive samplers: trials suggested together, 1..=1024 (default 8),
     /// whatever the threads or workers; each batch is drawn from the seed
-    /// and every earlier batch's results.
+    /// and every earlier batch's results. The first batch holds only the
+    /// sampler's space-filling start-up trials when they are fewer (auto's
+    /// GP: d + 2, 5 to 8).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub batch: Option<usize>,
     /// Adaptive samplers: end the study when this many trials in a row

@@ -180,6 +180,11 @@ pub struct Observed {
     pub values: Option<Vec<f64>>,
     /// Total constraint violation: 0 when feasible, positive otherwise.
     pub violation: f64,
+    /// Each constraint's signed margin (`study::pareto::margins`: <= 0
+    /// where the constraint holds), in the spec's order: how far inside or
+    /// outside, where `violation` reads 0 for every feasible trial. Empty
+    /// when the trial failed or when only the total is known.
+    pub margins: Vec<f64>,
 }
 
 impl Observed {
@@ -199,6 +204,13 @@ pub trait Sampler {
         n: usize,
         rng: &mut Rng,
     ) -> Vec<Vec<f64>>;
+
+    /// The space-filling trials it draws before it looks at a result (0:
+    /// none, it reads the history from the first batch on). A study's
+    /// first batch holds no more than these (see `study::ask::batch_len`).
+    fn startup(&self) -> usize {
+        0
+    }
 }
 
 /// Whether a dominates b (all objectives no worse, one better; minimised).
@@ -297,6 +309,7 @@ mod tests {
             x: vec![],
             values: Some(v.to_vec()),
             violation: viol,
+            margins: Vec::new(),
         };
         let pts = [
             p(&[1.0, 4.0], 0.0),
@@ -307,6 +320,7 @@ mod tests {
                 x: vec![],
                 values: None,
                 violation: 0.0,
+                margins: Vec::new(),
             },
         ];
         let refs: Vec<&Observed> = pts.iter().collect();

@@ -834,6 +834,7 @@ mod tests {
             x: x.to_vec(),
             values: Some(vec![value]),
             violation: 0.0,
+            margins: Vec::new(),
         }
     }
 

@@ -16,13 +16,26 @@
 //! by L-BFGS on analytic gradients, from a fixed start: no random numbers,
 //! so the fit is a function of the history alone.
 //!
-//! Constraints. When any trial is infeasible or failed, a second GP models
-//! the total violation (0 for feasible trials; failed ones count as the
-//! largest violation seen, or 1); a candidate's score is its log expected
-//! improvement over the best feasible value plus the log probability that
-//! its violation is at most 0 (with no feasible trial yet, that probability
+//! Constraints. In a study every completed trial carries each
+//! constraint's signed margin ([`Observed::margins`]: the log ratio of
+//! the value to its bound when both are positive, as for M_s, else their
+//! difference; <= 0 where it holds), and one GP per constraint models it,
+//! so a feasible trial tells how far inside the boundary it lies. Where
+//! only the total violation is known, one GP models that instead (0 for
+//! every feasible trial), and only once any trial is infeasible or
+//! failed. A failed trial counts as the largest margin seen, or, when
+//! none is positive, as the margins' spread (or 1) outside. A candidate's
+//! score is its log expected improvement over the best feasible value
+//! plus the log probability that every margin is at most 0 (the models
+//! taken as independent; with no feasible trial yet, that probability
 //! alone). Both are computed in log space with tails that stay finite far
 //! from the data, so the search keeps a direction where EI underflows.
+//! Measured (10 seeds, batches of 8; README, "Samplers"): on the gear + PI
+//! problem (M_s <= 1.6) the best design within 1 % in a median of 9.5
+//! trials, against 10 with the total violation and 12.5 with plain
+//! differences for M_s's margin (its tail, M_s up to 13, then dominates
+//! the model's scale); Gramacy's optimum within 0.1 % in 40.5 trials
+//! against 94.5.
 //!
 //! Acquisition. Candidates: half uniform in the cube, half Gaussian steps
 //! (three scales) around the five best trials; the three best candidates
@@ -103,6 +116,10 @@ const LOG_SIGNAL: (f64, f64) = (-4.6, 4.6); // 0.01 .. 100
 const LOG_NOISE: (f64, f64) = (-18.4, -2.3); // 1e-8 .. 0.1
 
 impl Sampler for Gp {
+    fn startup(&self) -> usize {
+        self.startup
+    }
+
     fn suggest(
         &self,
         space: &Space,
@@ -145,26 +162,7 @@ impl Sampler for Gp {
         }
         let mut objectives: Vec<Model> = oy.iter().map(|y| Model::fit(d, ox.clone(), y)).collect();
 
-        // The constraint's data, when anything was infeasible or failed.
-        let any_bad = usable.iter().any(|t| !t.feasible());
-        let mut constraint = any_bad.then(|| {
-            let worst = usable
-                .iter()
-                .filter(|t| t.values.is_some())
-                .map(|t| t.violation)
-                .fold(0.0, f64::max);
-            let failed = if worst > 0.0 { worst } else { 1.0 };
-            let (mut cx, mut cy) = (Vec::new(), Vec::new());
-            for t in &usable {
-                cx.extend(unit(t));
-                cy.push(if t.values.is_none() {
-                    failed
-                } else {
-                    t.violation.max(0.0)
-                });
-            }
-            Model::fit(d, cx, &cy)
-        });
+        let mut constraints = constraint_models(d, &usable, &unit);
 
         // What a candidate must beat: the best feasible value (one
         // objective, standardised), or the feasible front (two, scaled to
@@ -203,8 +201,7 @@ impl Sampler for Gp {
         let mut out = Vec::with_capacity(n);
         let mut scratch = Scratch::default();
         for _ in 0..n {
-            let score =
-                |u: &[f64], s: &mut Scratch| target.score(&objectives, constraint.as_ref(), u, s);
+            let score = |u: &[f64], s: &mut Scratch| target.score(&objectives, &constraints, u, s);
             // Candidates.
             let mut pool: Vec<(f64, Vec<f64>)> = Vec::with_capacity(self.candidates);
             for c in 0..self.candidates.max(1) {
@@ -247,10 +244,8 @@ impl Sampler for Gp {
                 .iter()
                 .map(|o| o.predict(&u, &mut scratch).0)
                 .collect();
-            let feasible_fantasy = constraint
-                .as_ref()
-                .is_none_or(|c| c.log_below(&u, 0.0, &mut scratch) > (0.5f64).ln());
-            if let Some(c) = constraint.as_mut() {
+            let feasible_fantasy = log_feasible(&constraints, &u, &mut scratch) > (0.5f64).ln();
+            for c in constraints.iter_mut() {
                 let (cm, _) = c.predict(&u, &mut scratch);
                 c.believe(&u, cm, &mut scratch);
             }
@@ -387,11 +382,11 @@ impl Target {
     fn score(
         &self,
         objectives: &[Model],
-        constraint: Option<&Model>,
+        constraints: &[Model],
         u: &[f64],
         s: &mut Scratch,
     ) -> f64 {
-        let feasibility = constraint.map_or(0.0, |c| c.log_below(u, 0.0, s));
+        let feasibility = log_feasible(constraints, u, s);
         if !self.feasible_known() {
             return feasibility;
         }
@@ -419,6 +414,71 @@ impl Target {
         let gain = super::problems::hypervolume_2d(&with, REFERENCE) - self.volume;
         gain.max(0.0) * feasibility.exp()
     }
+}
+
+/// The constraint models: one per constraint on its signed margin when
+/// every completed trial carries margins (the usual case in a study), so
+/// that feasible trials tell how far inside they lie; else, when
+/// anything was infeasible or failed, one on the total violation (0 for
+/// every feasible trial). A failed trial, or a non-finite margin, counts
+/// as the largest margin seen when that is positive, else as the margins'
+/// spread (or 1) outside. None when there is nothing to model.
+fn constraint_models(
+    d: usize,
+    usable: &[&Observed],
+    unit: &dyn Fn(&Observed) -> Vec<f64>,
+) -> Vec<Model> {
+    let completed = || usable.iter().filter(|t| t.values.is_some());
+    let k = completed().next().map_or(0, |t| t.margins.len());
+    let by_margin = k > 0 && completed().all(|t| t.margins.len() == k);
+    let series: Vec<Vec<Option<f64>>> = if by_margin {
+        (0..k)
+            .map(|j| {
+                usable
+                    .iter()
+                    .map(|t| t.margins.get(j).copied().filter(|m| m.is_finite()))
+                    .collect()
+            })
+            .collect()
+    } else if usable.iter().any(|t| !t.feasible()) {
+        vec![usable
+            .iter()
+            .map(|t| {
+                t.values
+                    .as_ref()
+                    .map(|_| t.violation.max(0.0))
+                    .filter(|v| v.is_finite())
+            })
+            .collect()]
+    } else {
+        Vec::new()
+    };
+    let x: Vec<f64> = usable.iter().flat_map(|t| unit(t)).collect();
+    series
+        .into_iter()
+        .map(|ys| {
+            let (lo, hi) = ys
+                .iter()
+                .flatten()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                    (a.min(*v), b.max(*v))
+                });
+            let failed = if hi > 0.0 {
+                hi
+            } else if hi > lo {
+                hi - lo
+            } else {
+                1.0
+            };
+            let y: Vec<f64> = ys.iter().map(|v| v.unwrap_or(failed)).collect();
+            Model::fit(d, x.clone(), &y)
+        })
+        .collect()
+}
+
+/// ln P(every constraint holds at u), the models taken as independent.
+fn log_feasible(constraints: &[Model], u: &[f64], s: &mut Scratch) -> f64 {
+    constraints.iter().map(|c| c.log_below(u, 0.0, s)).sum()
 }
 
 fn weakly_dominates(a: &[f64; 2], b: &[f64; 2]) -> bool {
@@ -983,6 +1043,7 @@ mod tests {
                 (x[0] - 6.0).powi(2) + (x[1].ln() + 3.0).powi(2) + (x[2] - 30.0).abs() / 6.0,
             ]),
             violation: 0.0,
+            margins: Vec::new(),
         };
         let gp = Gp::default();
         let mut history = Vec::new();

@@ -237,6 +237,7 @@ mod tests {
             x: vec![v, 2.0 * v],
             values: Some(vec![v * v]),
             violation: 0.0,
+            margins: Vec::new(),
         }
     }
 

@@ -839,6 +839,7 @@ mod tests {
             x: vec![],
             values,
             violation,
+            margins: Vec::new(),
         }
     }
 
@@ -856,6 +857,7 @@ mod tests {
             x: x.to_vec(),
             values,
             violation: (x[0] - 2.0).max(0.0),
+            margins: Vec::new(),
         }
     }
 

@@ -103,16 +103,16 @@ impl Problem {
 
     /// The objectives and constraint violation at x.
     pub fn evaluate(self, x: &[f64]) -> Observed {
-        let (values, violation) = match self {
+        let (values, margins) = match self {
             Problem::Branin => {
                 let (x1, x2) = (x[0], x[1]);
                 let pi = std::f64::consts::PI;
                 let (b, c, t) = (5.1 / (4.0 * pi * pi), 5.0 / pi, 1.0 / (8.0 * pi));
                 let f =
                     (x2 - b * x1 * x1 + c * x1 - 6.0).powi(2) + 10.0 * (1.0 - t) * x1.cos() + 10.0;
-                (vec![f], 0.0)
+                (vec![f], vec![])
             }
-            Problem::Hartmann6 => (vec![hartmann6(x)], 0.0),
+            Problem::Hartmann6 => (vec![hartmann6(x)], vec![]),
             Problem::Gramacy => {
                 let (x1, x2) = (x[0], x[1]);
                 let c1 = 1.5
@@ -120,7 +120,7 @@ impl Problem {
                     - 2.0 * x2
                     - 0.5 * (std::f64::consts::TAU * (x1 * x1 - 2.0 * x2)).sin();
                 let c2 = x1 * x1 + x2 * x2 - 1.5;
-                (vec![x1 + x2], c1.max(0.0) + c2.max(0.0))
+                (vec![x1 + x2], vec![c1, c2])
             }
             Problem::Zdt1 | Problem::Zdt2 => {
                 let n = x.len();
@@ -132,13 +132,14 @@ impl Problem {
                 } else {
                     g * (1.0 - r * r)
                 };
-                (vec![f1, f2], 0.0)
+                (vec![f1, f2], vec![])
             }
         };
         Observed {
             x: x.to_vec(),
             values: Some(values),
-            violation,
+            violation: margins.iter().map(|m| m.max(0.0)).sum(),
+            margins,
         }
     }
 }

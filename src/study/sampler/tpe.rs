@@ -136,6 +136,10 @@ const LN_SQRT_TAU: f64 = 0.918_938_533_204_672_8;
 pub use super::tpe_split::gamma;
 
 impl Sampler for Tpe {
+    fn startup(&self) -> usize {
+        self.startup
+    }
+
     fn suggest(
         &self,
         space: &Space,
@@ -886,6 +890,7 @@ mod tests {
                 x,
                 values,
                 violation,
+                margins: Vec::new(),
             }
         };
         (0..len)
@@ -968,6 +973,7 @@ mod tests {
             x: vec![],
             values: v.map(|y| vec![y]),
             violation,
+            margins: Vec::new(),
         };
         let mut trials: Vec<Observed> = (0..30).map(|i| t(Some(100.0 - i as f64), 0.0)).collect();
         trials.extend((0..40).map(|i| t(Some(-1.0), 1.0 + i as f64)));
@@ -1025,6 +1031,7 @@ mod tests {
                     x: vec![],
                     values,
                     violation: if i.is_multiple_of(5) { b } else { 0.0 },
+                    margins: Vec::new(),
                 }
             };
             let trials: Vec<Observed> = (0..n).map(&mut trial).collect();
@@ -1261,6 +1268,7 @@ mod tests {
                 x,
                 values: Some(vec![y]),
                 violation: 0.0,
+                margins: Vec::new(),
             }
         };
         (0..10_000).map(&mut trial).collect()
