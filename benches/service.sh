@@ -3,8 +3,11 @@
 # throughput against the CLI's. Uses `hey` (Debian's package) at a fixed
 # rate: 200 requests/s for 8 s on GET /v1/studies/{id} and on
 # GET /v1/studies/{id}/trials, one after the other, during the study.
-# Prints p50/p99 and trials/s, with the trial threads at the server's own
-# priority and at the default nice 10. Run: bash benches/service.sh
+# Prints p50/p99 and trials/s for three services in one run: the trial
+# threads at the server's own priority with every page of trials read from
+# the database (before both measures), at the default nice 10 without the
+# page cache, and as served by default (nice 10, full pages of finished
+# trials kept as sent). Run: bash benches/service.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v hey >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq hey >/dev/null; }
@@ -22,16 +25,21 @@ cat > "$work/spec.json" <<'JSON'
  "sampler":{"kind":"lhs","trials":600,"seed":9}}
 JSON
 
-cli_start=$(date +%s.%N)
-"$bin" study run "$work/spec.json" --db "sqlite://$work/cli.db" --json > "$work/cli.json" 2>/dev/null
-cli_s=$(python3 -c "import json;print(json.load(open('$work/cli.json'))['wall_s'])")
+# The CLI's wall time, before and after the services (the machine's speed
+# drifts; the throughput is against the mean of the two).
+cli_run() {
+    rm -f "$work/cli.db"
+    "$bin" study run "$work/spec.json" --db "sqlite://$work/cli.db" --json > "$work/cli.json" 2>/dev/null
+    python3 -c "import json;print(json.load(open('$work/cli.json'))['wall_s'])"
+}
+cli_a=$(cli_run)
 
-# The service twice: trial threads at the server's own priority
-# (--trial-nice 0, as before) and at the default nice 10.
+# The service three times (label, then serve's flags).
 run_service() {
-    local nice=$1 dir="$work/nice$1"
+    local dir="$work/$1"
+    shift
     mkdir -p "$dir"
-    "$bin" serve --bind 127.0.0.1:0 --db "sqlite://$dir/svc.db" --trial-nice "$nice" > "$dir/serve.out" 2>/dev/null &
+    "$bin" serve --bind 127.0.0.1:0 --db "sqlite://$dir/svc.db" "$@" > "$dir/serve.out" 2>/dev/null &
     server=$!
     for _ in $(seq 50); do grep -q http "$dir/serve.out" && break; sleep 0.1; done
     local addr
@@ -47,22 +55,29 @@ run_service() {
     wait $server 2>/dev/null || true
     echo "$t0 $t1" > "$dir/times"
 }
-run_service 0
-run_service 10
+run_service before --trial-nice 0 --no-page-cache
+run_service nice --no-page-cache
+run_service default
+cli_b=$(cli_run)
+cli_s=$(python3 -c "print(($cli_a + $cli_b) / 2)")
 
-python3 - "$work" "$cli_s" <<'PY'
+python3 - "$work" "$cli_s" "$cli_a" "$cli_b" <<'PY'
 import re, sys
-work, cli_s = sys.argv[1], float(sys.argv[2])
+work, cli_s, cli_a, cli_b = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
 def pct(path, p):
     m = re.search(r"\s%d%%+ in ([0-9.]+) secs" % p, open(path).read())
     return float(m.group(1)) * 1e3 if m else float("nan")
 def rate(path):
     m = re.search(r"Requests/sec:\s+([0-9.]+)", open(path).read())
     return float(m.group(1)) if m else float("nan")
-print(f"study of 600 trials through the CLI: {600 / cli_s:.1f} trials/s")
-for nice in (0, 10):
-    d = f"{work}/nice{nice}"
-    print(f"service, trial threads at nice {nice}{' (before)' if nice == 0 else ' (the default)'}:")
+print(f"study of 600 trials through the CLI: {600 / cli_s:.1f} trials/s (before the services {600 / cli_a:.1f}, after {600 / cli_b:.1f})")
+for label, what in (
+    ("before", "trial threads at nice 0, no page cache (before)"),
+    ("nice", "trial threads at nice 10, no page cache"),
+    ("default", "trial threads at nice 10, pages of finished trials kept (the default)"),
+):
+    d = f"{work}/{label}"
+    print(f"service, {what}:")
     for name in ("study", "trials"):
         f = f"{d}/{name}.txt"
         print(f"  GET /v1/studies/1{'/trials?limit=100' if name == 'trials' else ''}: {rate(f):.0f} req/s, p50 {pct(f, 50):.2f} ms, p99 {pct(f, 99):.2f} ms (goal p99 <= 10 ms)")

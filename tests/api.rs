@@ -28,6 +28,7 @@ async fn api(tag: &str, token: Option<&str>, threads: usize, budgets: Budgets) -
         local_workers: true,
         budgets,
         trial_nice: feedopt::server::TRIAL_NICE,
+        page_cache: true,
     };
     let (router, _state) = feedopt::server::build(&opts).await.unwrap();
     Api { router, _dir: dir }
@@ -438,6 +439,39 @@ async fn a_study_is_submitted_read_paged_and_exported_with_typed_answers() {
         .unwrap()
         .iter()
         .all(|t| t["state"] == "done"));
+    // A full page of finished trials in number order is kept and sent
+    // again as the same bytes (server::pages); the last, short page too
+    // reads right.
+    let by_number = "/v1/studies/1/trials?limit=5&offset=2";
+    let (first, again) = (
+        api.call("GET", by_number, None, &[]).await,
+        api.call("GET", by_number, None, &[]).await,
+    );
+    assert_eq!(first.status, StatusCode::OK);
+    assert!(again.content_type.starts_with("application/json"));
+    assert_eq!(first.body, again.body);
+    let kept = again.json();
+    assert_eq!(
+        (
+            kept["total"].as_i64(),
+            kept["offset"].as_i64(),
+            kept["limit"].as_i64()
+        ),
+        (Some(12), Some(2), Some(5))
+    );
+    let numbers: Vec<i64> = kept["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["number"].as_i64().unwrap())
+        .collect();
+    assert_eq!(numbers, vec![2, 3, 4, 5, 6]);
+    assert!(kept["trials"][0]["metrics"]["te_rms_um"].is_number());
+    let last = api
+        .call("GET", "/v1/studies/1/trials?limit=5&offset=10", None, &[])
+        .await
+        .json();
+    assert_eq!(last["trials"].as_array().map(Vec::len), Some(2));
     let front = api
         .call("GET", "/v1/studies/1/pareto", None, &[])
         .await

@@ -238,6 +238,10 @@ pub struct ServeArgs {
     #[arg(long = "trial-nice", default_value_t = feedopt::server::TRIAL_NICE,
           value_parser = clap::value_parser!(i32).range(0..=19))]
     pub trial_nice: i32,
+    /// Read every page of trials from the database, keeping none (for comparison in
+    /// benches/service.sh; by default full pages of finished trials are kept as sent)
+    #[arg(long = "no-page-cache")]
+    pub no_page_cache: bool,
 }
 
 #[derive(Debug, Args)]

@@ -17,6 +17,7 @@
 pub mod api;
 pub mod dashboard;
 pub mod error;
+pub mod pages;
 
 pub use error::{path_id, ApiError};
 
@@ -85,6 +86,9 @@ pub struct ServeOptions {
     /// the scheduler gives them a core as soon as a request arrives while
     /// the trial threads still take every core the requests leave idle.
     pub trial_nice: i32,
+    /// Keep full pages of finished trials as sent ([`pages`]; true but
+    /// for `serve --no-page-cache`, which the service bench compares).
+    pub page_cache: bool,
 }
 
 /// The default [`ServeOptions::trial_nice`]: at 10 a trial thread weighs
@@ -141,6 +145,8 @@ pub struct AppState {
     pub local_workers: bool,
     /// Best trial per study, re-ranked only when the study moves on.
     pub summaries: Arc<std::sync::Mutex<std::collections::HashMap<i64, CachedBest>>>,
+    /// Full pages of finished trials as sent (see [`pages`]).
+    pub pages: Arc<pages::PageCache>,
     /// The rayon pool of this process: local trials and grade comparisons.
     pub pool: Arc<rayon::ThreadPool>,
     /// Compute slots for synchronous requests, one per thread of `pool`.
@@ -148,12 +154,22 @@ pub struct AppState {
     pub budgets: Budgets,
 }
 
-/// A study's best trial as last ranked, and when: (trials done, state).
+/// A study's best trial as last ranked, and when: (trials done, state),
+/// the instant, and whether a re-ranking is under way.
 #[derive(Debug, Clone)]
 pub struct CachedBest {
     pub key: (i64, StudyState),
     pub best: Option<crate::report::study::BestTrial>,
+    pub ranked_at: std::time::Instant,
+    pub refreshing: bool,
 }
+
+/// How often a running study's best trial is re-ranked for its readers
+/// at most: a ranking reads and parses every trial (about 10 ms of a
+/// runtime thread at 600 trials), and while a study runs its key changes
+/// with every trial, so re-ranking on each read took the threads that
+/// answer requests (benches/service.sh: GET /v1/studies/1 p99 14.9 ms).
+pub const RERANK_INTERVAL: std::time::Duration = std::time::Duration::from_millis(250);
 
 /// Bearer-token check on mutating requests when a token is configured.
 pub async fn require_token(
@@ -267,6 +283,7 @@ pub async fn build(opts: &ServeOptions) -> Result<(axum::Router, AppState), Serv
         threads,
         local_workers,
         summaries: Arc::new(std::sync::Mutex::new(std::collections::HashMap::new())),
+        pages: Arc::new(pages::PageCache::new(opts.page_cache)),
         pool: Arc::new(pool),
         compute: Arc::new(tokio::sync::Semaphore::new(threads)),
         budgets: opts.budgets,

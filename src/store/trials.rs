@@ -244,6 +244,17 @@ impl Store {
         })
     }
 
+    /// How many trials the study holds (created, in any state).
+    pub async fn trials_count(&self, id: i64) -> Result<i64, StoreError> {
+        with_pool!(self, pool => {
+            Ok(sqlx::query("SELECT COUNT(*) FROM trials WHERE study_id = $1")
+                .bind(id)
+                .fetch_one(pool)
+                .await?
+                .try_get(0)?)
+        })
+    }
+
     pub async fn trials(&self, id: i64) -> Result<Vec<TrialRow>, StoreError> {
         with_pool!(self, pool => {
             let rows = sqlx::query("SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 ORDER BY number")

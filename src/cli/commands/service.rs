@@ -15,6 +15,7 @@ pub fn serve(args: ServeArgs) -> Result<(), CliError> {
         token: args.token,
         local_workers: !args.no_local_workers,
         trial_nice: args.trial_nice,
+        page_cache: !args.no_page_cache,
         budgets: args.request_budget_s.map_or_else(Budgets::default, |s| {
             Budgets::all(Duration::from_secs_f64(s))
         }),

@@ -6,6 +6,7 @@ use super::ApiJson;
 use crate::report::study::{self, trial_views, BestTrial, StudyView, Summary, TrialView};
 use crate::report::sweep::SweepReport;
 use crate::server::error::{path_id, responses, ApiError, ApiResult};
+use crate::server::pages::{page_body, PageKey};
 use crate::server::{AppState, CachedBest};
 use crate::study::space::{Objective, METRICS};
 use crate::study::{sample, StudySpec, StudyState};
@@ -15,6 +16,7 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::Ordering;
+use std::sync::Arc;
 
 /// A study id from the path; anything else is a 404, not a parse error.
 fn study_id(raw: &str) -> ApiResult<i64> {
@@ -96,29 +98,51 @@ pub(super) async fn get_study(
     let row = state.store.study(id).await?;
     let spec = row.spec()?;
     // The best trial is re-ranked only when the study has moved on. While it
-    // runs, that happens in the background and readers get the last ranking
-    // (at most one batch old); a study's first read, and any read of a
-    // finished study, ranks inline so a final answer is never stale.
+    // runs, that happens in the background, one ranking at a time and at
+    // most every RERANK_INTERVAL, and readers get the last ranking (at most
+    // a quarter of a second and one ranking old); a study's first read,
+    // and any read of a finished study, ranks inline so a final answer is
+    // never stale.
     let key = (row.trials_done, row.state);
-    let cached = state
-        .summaries
-        .lock()
-        .expect("summary cache")
-        .get(&id)
-        .cloned();
+    let cached = {
+        let mut cache = state.summaries.lock().expect("summary cache");
+        match cache.get_mut(&id) {
+            Some(c) if c.key != key && row.state.is_open() => {
+                let due = !c.refreshing && c.ranked_at.elapsed() >= crate::server::RERANK_INTERVAL;
+                c.refreshing |= due;
+                Some((c.clone(), due))
+            }
+            Some(c) => Some((c.clone(), false)),
+            None => None,
+        }
+    };
     let best = match cached {
-        Some(c) if c.key == key => c.best,
-        Some(stale) if row.state.is_open() => {
-            let (store, cache) = (state.store.clone(), state.summaries.clone());
-            tokio::spawn(async move {
-                if let Ok(summary) = crate::worker::runner::summarise(&store, id).await {
-                    let entry = CachedBest {
-                        key,
-                        best: summary.best,
-                    };
-                    cache.lock().expect("summary cache").insert(id, entry);
-                }
-            });
+        Some((c, _)) if c.key == key => c.best,
+        Some((stale, due)) if row.state.is_open() => {
+            if due {
+                let (store, cache) = (state.store.clone(), state.summaries.clone());
+                tokio::spawn(async move {
+                    let ranked = crate::worker::runner::summarise(&store, id).await;
+                    let mut cache = cache.lock().expect("summary cache");
+                    match ranked {
+                        Ok(summary) => {
+                            let entry = CachedBest {
+                                key,
+                                best: summary.best,
+                                ranked_at: std::time::Instant::now(),
+                                refreshing: false,
+                            };
+                            cache.insert(id, entry);
+                        }
+                        // The next read tries again.
+                        Err(_) => {
+                            if let Some(c) = cache.get_mut(&id) {
+                                c.refreshing = false;
+                            }
+                        }
+                    }
+                });
+            }
             stale.best
         }
         _ => {
@@ -127,6 +151,8 @@ pub(super) async fn get_study(
             let entry = CachedBest {
                 key,
                 best: best.clone(),
+                ranked_at: std::time::Instant::now(),
+                refreshing: false,
             };
             state
                 .summaries
@@ -195,7 +221,7 @@ pub(super) async fn trials(
     State(state): State<AppState>,
     Path(raw): Path<String>,
     query: Result<Query<TrialQuery>, axum::extract::rejection::QueryRejection>,
-) -> ApiResult<Json<TrialPage>> {
+) -> ApiResult<Response> {
     let id = study_id(&raw)?;
     let Query(q) = query.map_err(|e| ApiError::invalid(e.body_text()))?;
     if q.limit == 0 || q.limit as usize > PAGE_LIMIT_MAX || q.offset > 1_000_000_000 {
@@ -214,22 +240,43 @@ pub(super) async fn trials(
         }
     }
     state.store.study(id).await?;
-    let (total, rows) = state
-        .store
-        .trials_page(
-            id,
-            q.offset as usize,
-            q.limit as usize,
-            metric,
-            q.order == Order::Desc,
-        )
-        .await?;
-    Ok(Json(TrialPage {
-        total,
+    // Full pages of finished trials in trial-number order are kept as sent
+    // (server::pages): a finished trial never changes.
+    let key = (metric.is_none() && q.order == Order::Asc).then_some(PageKey {
+        study: id,
         offset: q.offset,
         limit: q.limit,
-        trials: trial_views(&rows),
-    }))
+    });
+    let kept = key.and_then(|k| state.pages.get(&k));
+    let (total, trials_json) = match kept {
+        Some(json) => (state.store.trials_count(id).await?, json),
+        None => {
+            let (total, rows) = state
+                .store
+                .trials_page(
+                    id,
+                    q.offset as usize,
+                    q.limit as usize,
+                    metric,
+                    q.order == Order::Desc,
+                )
+                .await?;
+            let json: Arc<str> = serde_json::to_string(&trial_views(&rows))
+                .map_err(|e| ApiError::internal("a page of trials", e))?
+                .into();
+            let finished =
+                rows.len() == q.limit as usize && rows.iter().all(|r| r.state.is_finished());
+            if let (Some(k), true) = (key, finished) {
+                state.pages.put(k, json.clone());
+            }
+            (total, json)
+        }
+    };
+    Ok((
+        [(header::CONTENT_TYPE, "application/json")],
+        page_body(total, q.offset, q.limit, &trials_json),
+    )
+        .into_response())
 }
 
 #[utoipa::path(get, path = "/v1/studies/{id}/trials.csv",
