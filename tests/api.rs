@@ -125,6 +125,20 @@ impl Api {
     }
 }
 
+/// A trials page's total, offset and limit.
+fn page_header(page: &Value) -> (Option<i64>, Option<i64>, Option<i64>) {
+    (
+        page["total"].as_i64(),
+        page["offset"].as_i64(),
+        page["limit"].as_i64(),
+    )
+}
+
+/// A trials page's trials.
+fn page_trials(page: &Value) -> impl Iterator<Item = &Value> {
+    page["trials"].as_array().expect("a page has trials").iter()
+}
+
 /// The statuses the document lists for an operation.
 fn documented(method: &str, path: &str) -> Vec<u16> {
     let doc = feedopt::server::api::openapi_document();
@@ -418,27 +432,13 @@ async fn a_study_is_submitted_read_paged_and_exported_with_typed_answers() {
         )
         .await
         .json();
-    assert_eq!(
-        (
-            page["total"].as_i64(),
-            page["offset"].as_i64(),
-            page["limit"].as_i64()
-        ),
-        (Some(12), Some(2), Some(5))
-    );
-    let rms: Vec<f64> = page["trials"]
-        .as_array()
-        .unwrap()
-        .iter()
+    assert_eq!(page_header(&page), (Some(12), Some(2), Some(5)));
+    let rms: Vec<f64> = page_trials(&page)
         .map(|t| t["metrics"]["te_rms_um"].as_f64().unwrap())
         .collect();
     assert_eq!(rms.len(), 5);
     assert!(rms.windows(2).all(|w| w[0] >= w[1]), "{rms:?}");
-    assert!(page["trials"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .all(|t| t["state"] == "done"));
+    assert!(page_trials(&page).all(|t| t["state"] == "done"));
     // A full page of finished trials in number order is kept and sent
     // again as the same bytes (server::pages); the last, short page too
     // reads right.
@@ -451,18 +451,8 @@ async fn a_study_is_submitted_read_paged_and_exported_with_typed_answers() {
     assert!(again.content_type.starts_with("application/json"));
     assert_eq!(first.body, again.body);
     let kept = again.json();
-    assert_eq!(
-        (
-            kept["total"].as_i64(),
-            kept["offset"].as_i64(),
-            kept["limit"].as_i64()
-        ),
-        (Some(12), Some(2), Some(5))
-    );
-    let numbers: Vec<i64> = kept["trials"]
-        .as_array()
-        .unwrap()
-        .iter()
+    assert_eq!(page_header(&kept), (Some(12), Some(2), Some(5)));
+    let numbers: Vec<i64> = page_trials(&kept)
         .map(|t| t["number"].as_i64().unwrap())
         .collect();
     assert_eq!(numbers, vec![2, 3, 4, 5, 6]);

@@ -340,10 +340,14 @@ impl OrderFit {
     /// each signal.
     pub fn analyse_all(&self, signals: &[&[f64]]) -> Vec<(Vec<OrderLine>, Vec<f64>)> {
         let m = 1 + 2 * self.steps.len();
+        let lens: Vec<usize> = signals
+            .iter()
+            .map(|s| self.window.samples.min(s.len()))
+            .collect();
+        let longest = lens.iter().copied().max().unwrap_or(0);
         let mut out = Vec::with_capacity(signals.len());
         let mut coefs = Vec::with_capacity(signals.len());
-        for signal in signals {
-            let n = self.window.samples.min(signal.len());
+        for (signal, &n) in signals.iter().zip(&lens) {
             let mut rhs = nalgebra::DVector::<f64>::zeros(m);
             rhs[0] = signal[..n].iter().sum();
             coefs.push(rhs);
@@ -351,15 +355,6 @@ impl OrderFit {
         // Projections: rhs[1 + 2 f] = sum x_k cos, rhs[2 + 2 f] = sum x_k sin,
         // every signal from the same rotation (a signal shorter than the
         // window stops adding at its end).
-        let longest = signals
-            .iter()
-            .map(|s| self.window.samples.min(s.len()))
-            .max()
-            .unwrap_or(0);
-        let lens: Vec<usize> = signals
-            .iter()
-            .map(|s| self.window.samples.min(s.len()))
-            .collect();
         for (g, group) in self.steps.chunks(LANES).enumerate() {
             let mut sums = vec![([0.0; LANES], [0.0; LANES]); signals.len()];
             rotate_lanes(group, longest, |k, c, s| {
@@ -380,9 +375,8 @@ impl OrderFit {
                 }
             }
         }
-        for (rhs, signal) in coefs.iter_mut().zip(signals) {
+        for ((rhs, signal), &n) in coefs.iter_mut().zip(signals).zip(&lens) {
             let coef = &self.gram_inv * &*rhs;
-            let n = self.window.samples.min(signal.len());
             let mut residual: Vec<f64> = signal[..n].iter().map(|x| x - coef[0]).collect();
             // Each sample less order 0, then 1, ...: the sequence of the
             // subtractions is that of one order at a time over all samples.

@@ -53,7 +53,7 @@ pub fn sampler_label(spec: &StudySpec) -> String {
         k => k.as_str().to_string(),
     };
     let batch = spec.sampler.batch_size();
-    let first = crate::study::ask::first_batch_len(spec);
+    let first = crate::study::ask::first_batch_len(spec, shape);
     if first < batch {
         format!("{name}, batches of {batch} (the first of {first}, the start-up)")
     } else {
@@ -86,7 +86,7 @@ impl Summary {
             let t = trials.iter().find(|t| t.number == n)?;
             Some(BestTrial {
                 number: n,
-                params: t.values(),
+                params: t.params.clone(),
                 metrics: t.metrics.clone().unwrap_or_default(),
             })
         });
@@ -184,7 +184,7 @@ impl From<&TrialRow> for TrialView {
         TrialView {
             number: t.number,
             state: t.state,
-            params: t.values(),
+            params: t.params.clone(),
             metrics: t.metrics.clone(),
             error: t.error.clone(),
             wall_ms: t.wall_ms,

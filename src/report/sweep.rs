@@ -42,7 +42,7 @@ impl SweepReport {
         let mut feeds = Vec::new();
         let mut with_orders = Vec::new();
         for t in trials.iter().filter(|t| t.state.is_finished()) {
-            let Some(feed) = t.values().get("feed_mm_s").copied() else {
+            let Some(feed) = t.params.get("feed_mm_s").copied() else {
                 continue;
             };
             let te = orders

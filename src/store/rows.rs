@@ -44,13 +44,6 @@ pub struct TrialRow {
     pub wall_ms: Option<f64>,
 }
 
-impl TrialRow {
-    /// The parameter values by name (without their stored distributions).
-    pub fn values(&self) -> Params {
-        self.params.clone()
-    }
-}
-
 /// Now, as stored: seconds since the epoch with milliseconds, as text
 /// (sortable, no time-zone library; earlier releases wrote the same).
 pub(super) fn now() -> String {
@@ -137,9 +130,11 @@ pub struct TrialAttempts {
     pub attempts: i64,
 }
 
-/// The trial parameters as stored: {"name": {"value": v, "distribution": ...}}.
+/// The values of the trial parameters as stored, `{"name": {"value": v,
+/// "distribution": ...}}`.
 pub(super) fn stored_params(text: &str) -> Result<Params, StoreError> {
-    Ok(values_of(text)?)
+    let map: std::collections::BTreeMap<String, StoredValue> = serde_json::from_str(text)?;
+    Ok(map.into_iter().map(|(k, v)| (k, v.value)).collect())
 }
 
 /// One stored parameter, of which only the value is read back (serde
@@ -147,12 +142,6 @@ pub(super) fn stored_params(text: &str) -> Result<Params, StoreError> {
 #[derive(serde::Deserialize)]
 struct StoredValue {
     value: f64,
-}
-
-/// The values of stored parameters (`{"name": {"value": v, ...}}`).
-fn values_of(stored: &str) -> Result<Params, serde_json::Error> {
-    let map: std::collections::BTreeMap<String, StoredValue> = serde_json::from_str(stored)?;
-    Ok(map.into_iter().map(|(k, v)| (k, v.value)).collect())
 }
 
 /// A trial from `SELECT number, state, params, metrics, error, wall_ms`.

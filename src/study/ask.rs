@@ -221,14 +221,10 @@ pub fn batch_len(batch: usize, startup: usize, b: u64) -> usize {
     }
 }
 
-/// The size of a study's first batch (its budget permitting).
-pub fn first_batch_len(spec: &StudySpec) -> usize {
-    let v = Varying::of(spec);
-    let s = sampler(
-        spec.sampler.kind,
-        Shape::of(spec, &v.space),
-        spec.sampler.seed,
-    );
+/// The size of an adaptive study's first batch (its budget permitting),
+/// for the search's shape.
+pub fn first_batch_len(spec: &StudySpec, shape: Shape) -> usize {
+    let s = sampler(spec.sampler.kind, shape, spec.sampler.seed);
     batch_len(spec.sampler.batch_size(), s.startup(), 0)
 }
 

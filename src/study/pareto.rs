@@ -4,24 +4,32 @@
 //! their total constraint violation.
 
 use super::run::Metrics;
-use super::space::{Direction, StudySpec};
+use super::space::{Constraint, Direction, StudySpec};
+
+/// Each constraint's `measure(value, constraint)` in the spec's order,
+/// infinite where the metric is missing or NaN: such a value cannot be
+/// shown to hold (an infinite one, e.g. a gain margin, compares as such).
+fn per_constraint<'a>(
+    spec: &'a StudySpec,
+    m: &'a Metrics,
+    measure: impl Fn(f64, &Constraint) -> f64 + 'a,
+) -> impl Iterator<Item = f64> + 'a {
+    spec.constraints.iter().map(
+        move |c| match m.get(&c.metric).copied().filter(|v| !v.is_nan()) {
+            Some(v) => measure(v, c),
+            None => f64::INFINITY,
+        },
+    )
+}
 
 /// Total violation of a trial's constraints (0 when feasible).
 pub fn violation(spec: &StudySpec, m: &Metrics) -> f64 {
-    spec.constraints
-        .iter()
-        .map(|c| {
-            // A missing or NaN metric cannot be shown to hold: infeasible
-            // (an infinite value, e.g. a gain margin, compares as such).
-            let v = m.get(&c.metric).copied().unwrap_or(f64::NAN);
-            if v.is_nan() {
-                return f64::INFINITY;
-            }
-            let over = c.max.map_or(0.0, |max| (v - max).max(0.0));
-            let under = c.min.map_or(0.0, |min| (min - v).max(0.0));
-            over + under
-        })
-        .sum()
+    per_constraint(spec, m, |v, c| {
+        let over = c.max.map_or(0.0, |max| (v - max).max(0.0));
+        let under = c.min.map_or(0.0, |min| (min - v).max(0.0));
+        over + under
+    })
+    .sum()
 }
 
 /// Each constraint's signed margin, in the spec's order: for an upper
@@ -29,28 +37,22 @@ pub fn violation(spec: &StudySpec, m: &Metrics) -> f64 {
 /// of a quantity such as M_s compressed), else value - max; for a lower
 /// bound the same with min and value swapped; the larger of the two for
 /// both. <= 0 exactly where the constraint holds; infinite when the
-/// metric is missing or NaN, as the violation is. What the GP models (`sampler::gp`); the total
-/// violation stays [`violation`].
+/// metric is missing or NaN, as the violation is. What the GP models
+/// (`sampler::gp`); the total violation stays [`violation`].
 pub fn margins(spec: &StudySpec, m: &Metrics) -> Vec<f64> {
-    spec.constraints
-        .iter()
-        .map(|c| {
-            let v = m.get(&c.metric).copied().unwrap_or(f64::NAN);
-            if v.is_nan() {
-                return f64::INFINITY;
-            }
-            let gap = |hi: f64, lo: f64| {
-                if hi > 0.0 && lo > 0.0 {
-                    (hi / lo).ln()
-                } else {
-                    hi - lo
-                }
-            };
-            let over = c.max.map_or(f64::NEG_INFINITY, |max| gap(v, max));
-            let under = c.min.map_or(f64::NEG_INFINITY, |min| gap(min, v));
-            over.max(under)
-        })
-        .collect()
+    let gap = |hi: f64, lo: f64| {
+        if hi > 0.0 && lo > 0.0 {
+            (hi / lo).ln()
+        } else {
+            hi - lo
+        }
+    };
+    per_constraint(spec, m, |v, c| {
+        let over = c.max.map_or(f64::NEG_INFINITY, |max| gap(v, max));
+        let under = c.min.map_or(f64::NEG_INFINITY, |min| gap(min, v));
+        over.max(under)
+    })
+    .collect()
 }
 
 /// Objective vector, every component to be minimised.

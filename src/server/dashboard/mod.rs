@@ -285,7 +285,7 @@ pub async fn study(
         let pts: Vec<(f64, f64)> = trials
             .iter()
             .filter(|t| t.state == crate::study::TrialState::Done)
-            .filter_map(|t| Some((*t.values().get(name)?, *t.metrics.as_ref()?.get(obj0)?)))
+            .filter_map(|t| Some((*t.params.get(name)?, *t.metrics.as_ref()?.get(obj0)?)))
             .collect();
         body.push_str(
             &Plot {

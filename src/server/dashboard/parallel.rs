@@ -257,7 +257,7 @@ pub fn layout(spec: &StudySpec, trials: &[TrialRow]) -> Layout {
                     incomplete += 1;
                     continue;
                 };
-                let params = t.values();
+                let params = &t.params;
                 let values: Option<Vec<f64>> = axes
                     .iter()
                     .map(|a| {

@@ -27,7 +27,7 @@ pub async fn section(
     // Each feed's stored spectrum (the trial's whole-revolution window).
     let mut spectra: Vec<(f64, Vec<(f64, f64)>)> = Vec::new();
     for t in trials.iter().filter(|t| t.metrics.is_some()) {
-        let Some(feed) = t.values().get("feed_mm_s").copied() else {
+        let Some(feed) = t.params.get("feed_mm_s").copied() else {
             continue;
         };
         if let Some(a) = state.store.artifacts(id, t.number).await? {

@@ -179,7 +179,7 @@ pub async fn trials(
     body.push_str("</tr>");
     let cell = |v: Option<f64>| v.map_or("-".to_string(), crate::range::num);
     for t in &rows {
-        let values = t.values();
+        let values = &t.params;
         let feasible = t.metrics.as_ref().map(|m| violation(&spec, m) == 0.0);
         let class = match (t.state, feasible) {
             (TrialState::Done, Some(true)) => "feasible",

@@ -138,7 +138,7 @@ pub async fn trial(
         t.state
     );
     let params: Vec<String> = t
-        .values()
+        .params
         .iter()
         .map(|(k, v)| format!("{k} {}", crate::range::num(*v)))
         .collect();
