@@ -6,7 +6,9 @@
 
 pub mod adaptive;
 pub mod cmaes;
+mod cmaes_state;
 pub mod gp;
+mod gp_model;
 pub mod memo;
 pub mod nsga2;
 pub mod problems;
