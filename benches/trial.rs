@@ -7,6 +7,7 @@
 //! nothing. Run: cargo bench --bench trial
 
 use feedopt::budget::Budget;
+use feedopt::drive::score::same_fit;
 use feedopt::drive::{
     score_coupled, score_coupled_baseline, simulate_coupled, CoupledScenario, FeedDrive,
 };
@@ -90,12 +91,12 @@ fn main() {
         let t = Instant::now();
         let b = score_coupled(&model, &scenario, &run);
         now.push(t.elapsed().as_secs_f64() * 1e3);
-        same &= format!("{a:?}") == format!("{b:?}");
+        same &= same_fit(&a, &b);
     }
     let fastest = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
     println!(
         "scores of the paper run: {:.2} ms (fastest {:.2}), first version {:.2} ms (fastest \
-         {:.2}); the same scores: {same}",
+         {:.2}); the same statistics and orders: {same}",
         median(now.clone()),
         fastest(&now),
         median(before.clone()),

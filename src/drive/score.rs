@@ -13,7 +13,12 @@
 //! Lines: the orders of the run ([`crate::analysis::orders`]) are fitted at
 //! their exact frequencies; the FFT peak list keeps only what no fitted order
 //! explains (`unlabelled`). A label therefore always comes from the fit at
-//! its order's frequency.
+//! its order's frequency. The residuals' spectra, which only look for such
+//! lines, are taken over the window's last 7-smooth number of samples
+//! ([`Spectrum::of_smooth_tail`], at most 1.6 % fewer near 40 000), not
+//! over an arbitrary length through Bluestein's algorithm (measured: 1.75 ms
+//! a spectrum and 3-6 ms to plan each design's length, against 0.25 ms and
+//! about 1 ms per distinct smooth length).
 
 use super::model::SpeedProfile;
 use super::params::DriveModel;
@@ -205,6 +210,24 @@ pub fn analysis_window(
     )
 }
 
+/// Whether two scorings of a run agree to the bit in their statistics,
+/// window and every order of every signal (the spectra's unlabelled lines
+/// aside).
+pub fn same_fit(a: &CoupledScores, b: &CoupledScores) -> bool {
+    let fit = |s: &CoupledScores| {
+        format!(
+            "{:?}",
+            (
+                (s.te_mean_um, s.te_rms_um, s.te_pp_um, s.final_displacement_mm),
+                (s.window_start_s, s.window_s, s.window_revolutions),
+                (&s.te_orders, &s.accel_orders, &s.speed_orders),
+                &s.characteristic,
+            )
+        )
+    };
+    fit(a) == fit(b)
+}
+
 fn peak_label(o: &OrderLine) -> PeakLabel {
     match (o.label, o.k) {
         (OrderLabel::Shaft, _) => PeakLabel::Shaft,
@@ -299,8 +322,9 @@ enum Scoring {
 
 /// [`score_coupled`] as it was first written: each signal's orders one at
 /// a time ([`OrderFit::analyse_each`]) and every spectrum planned afresh
-/// ([`Spectrum::of_unplanned`]). The same scores to the bit; the baseline
-/// the trial bench times beside it.
+/// over the whole window ([`Spectrum::of_unplanned`]). The same statistics
+/// and orders to the bit; its unlabelled lines come from the whole
+/// window's spectra. The baseline the trial bench times beside it.
 pub fn score_coupled_baseline(
     model: &DriveModel,
     scenario: &CoupledScenario,
@@ -361,7 +385,7 @@ fn score_with(
     let spectrum = if baseline {
         Spectrum::of_unplanned
     } else {
-        Spectrum::of
+        Spectrum::of_smooth_tail
     };
     let (te_s, acc_s) = (spectrum(&te_rest, rate), spectrum(&acc_rest, rate));
     let speed_peaks = match scoring {
@@ -406,7 +430,27 @@ mod tests {
             ..full.clone()
         };
         assert_eq!(format!("{trial:?}"), format!("{without_speed_lines:?}"));
-        assert_eq!(format!("{full:?}"), format!("{baseline:?}"));
+        assert!(same_fit(&full, &baseline));
+        // Labelled lines are the fit's, whatever the spectrum's length.
+        let labelled = |s: &CoupledScores| {
+            let mut v: Vec<String> = s
+                .te_peaks
+                .iter()
+                .chain(&s.accel_peaks)
+                .filter(|p| p.label != PeakLabel::Unlabelled)
+                .map(|p| format!("{p:?}"))
+                .collect();
+            v.sort();
+            v
+        };
+        assert_eq!(labelled(&full), labelled(&baseline));
+        // The residuals' spectra span the window's smooth tail; the
+        // first version's, the whole window.
+        let n = (full.window_s * 5000.0).round() as usize;
+        let smooth = crate::analysis::spectrum::smooth_len_at_most(n);
+        assert!(smooth <= n && n - smooth <= n / 60, "{n} -> {smooth}");
+        assert!((full.spectrum_resolution_hz - 5000.0 / smooth as f64).abs() < 1e-9);
+        assert!((baseline.spectrum_resolution_hz - 5000.0 / n as f64).abs() < 1e-9);
     }
 
     #[test]

@@ -262,13 +262,16 @@ fn artifacts_of(rec: &crate::drive::Record, scores: &crate::drive::CoupledScores
         .step_by(stride)
         .map(|k| (rec.time_s[k], rec.transmission_error_um[k]))
         .collect();
-    // The spectrum of the scores' own window (whole revolutions).
+    // The spectrum of the scores' own window (whole revolutions), over its
+    // last 7-smooth number of samples (at most 1.6 % fewer near 40 000):
+    // a mixed-radix FFT planned once per thread for the few lengths a
+    // study's windows fall on, not Bluestein's for every design's length.
     let first = rec
         .time_s
         .partition_point(|t| *t < scores.window_start_s - 0.5 / rec.rate_hz());
     let samples = (scores.window_s * rec.rate_hz()).round() as usize;
     let window = &rec.transmission_error_um[first..(first + samples).min(rec.time_s.len())];
-    let spectrum = Spectrum::of(window, rec.rate_hz());
+    let spectrum = Spectrum::of_smooth_tail(window, rec.rate_hz());
     let bins: Vec<(f64, f64)> = spectrum
         .amplitudes
         .iter()
