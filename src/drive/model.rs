@@ -164,7 +164,7 @@ pub enum Physics {
 impl DriveModel {
     /// dx/dt at time t. `Physics::Full` is the model; `Physics::Linear` its
     /// linear time-invariant part.
-    #[inline]
+    #[inline(always)]
     pub fn derivative(&self, x: &State, t: f64, inputs: &Inputs, physics: Physics) -> State {
         self.evaluate(x, t, inputs, physics).0
     }
@@ -194,7 +194,7 @@ impl DriveModel {
         )
     }
 
-    #[inline]
+    #[inline(always)]
     fn evaluate(&self, x: &State, t: f64, inputs: &Inputs, physics: Physics) -> (State, Observed) {
         use ix::*;
         let full = physics == Physics::Full;

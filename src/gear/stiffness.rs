@@ -577,13 +577,34 @@ impl StiffnessCurve {
     #[inline]
     pub fn stiffness_at(&self, mesh_phase: f64) -> f64 {
         let n = self.samples_n_per_m.len();
-        // floor instead of rem_euclid: fmod showed in the simulation profile.
-        let x = (mesh_phase - mesh_phase.floor()) * n as f64 - 0.5;
-        let xf = x.floor();
+        // floor instead of rem_euclid: fmod showed in the simulation profile;
+        // and floor by truncation, since x86-64's baseline has no rounding
+        // instruction and f64::floor is a libm call (1.7 % of a run), as was
+        // the integer division of rem_euclid by n: x lies in [-0.5, n - 0.5],
+        // so its floor is -1 (the last sample) or an index. The same
+        // numbers to the bit (tested).
+        let x = (mesh_phase - floor(mesh_phase)) * n as f64 - 0.5;
+        let xf = floor(x);
         let t = x - xf;
-        let i = (xf as i64).rem_euclid(n as i64) as usize;
+        let i = if xf < 0.0 { n - 1 } else { (xf as usize).min(n - 1) };
         let j = if i + 1 == n { 0 } else { i + 1 };
         self.samples_n_per_m[i] * (1.0 - t) + self.samples_n_per_m[j] * t
+    }
+}
+
+/// floor(x) by truncation toward zero, exact for |x| < 2^52 (larger
+/// values, and NaN, are left to the standard library).
+#[inline]
+fn floor(x: f64) -> f64 {
+    if x.abs() < 4.0e15 {
+        let t = x as i64 as f64;
+        if t > x {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        x.floor()
     }
 }
 
@@ -972,6 +993,26 @@ mod tests {
         let mid = c.stiffness_at((11.0) / 256.0);
         assert!(mid >= lo.min(hi) - 1e-6 && mid <= lo.max(hi) + 1e-6);
         assert!((mid - 0.5 * (lo + hi)).abs() < 1e-6 * lo);
+        // The same numbers to the bit as the lookup by the standard
+        // library's floor and rem_euclid, at phases of either sign, on and
+        // between samples, at whole numbers, beyond 2^52 and not finite.
+        let reference = |phase: f64| {
+            let s = c.samples_n_per_m();
+            let n = s.len();
+            let x = (phase - phase.floor()) * n as f64 - 0.5;
+            let xf = x.floor();
+            let t = x - xf;
+            let i = (xf as i64).rem_euclid(n as i64) as usize;
+            let j = if i + 1 == n { 0 } else { i + 1 };
+            s[i] * (1.0 - t) + s[j] * t
+        };
+        let mut phases = vec![0.0, -0.0, 1.0, -1.0, 3.0, 1e16, -1e16, 0.5 / 256.0];
+        phases.extend((0..20_000).map(|k| (k as f64 - 10_000.0) * 0.001_953_125 * 1.37));
+        phases.extend((0..512).map(|k| k as f64 / 512.0));
+        for p in phases {
+            assert_eq!(c.stiffness_at(p).to_bits(), reference(p).to_bits(), "{p}");
+        }
+        assert!(c.stiffness_at(f64::NAN).is_nan() && reference(f64::NAN).is_nan());
     }
 
     /// Hand calculation of ISO 6336-1 method B for Table 1:
