@@ -141,6 +141,9 @@ fn evaluate_inner(
     drive.grade = grade as u32;
     phases.lap("gear design", &mut since);
     let mut metrics = Metrics::new();
+    // The tuner's own margins when they are those of the plant below (the
+    // rigid plant at the tuning delay, b = 1): the scan is not run twice.
+    let mut tuned_margins = None;
     match &spec.controller {
         ControllerSpace::Gains(_) => {
             drive.gains.speed_kp = get("speed_kp")?;
@@ -156,22 +159,27 @@ fn evaluate_inner(
             drive.gains.speed_ki = tuned.ki;
             drive.gains.current_kp = tuned.current_kp;
             drive.gains.current_ki = tuned.current_ki;
+            if target.plant == PlantModel::Rigid && target.setpoint_weight == 1.0 {
+                tuned_margins = Some(tuned.margins);
+            }
         }
     }
     phases.lap("tuning", &mut since);
-    let margins = analyse(
-        &SpeedPlant::from_drive(
-            &drive,
-            PlantModel::Rigid,
-            match &spec.controller {
-                ControllerSpace::Tune { tune } => tune.delay_us * 1e-6,
-                _ => 0.0,
-            },
-        ),
-        drive.gains.speed_kp,
-        drive.gains.speed_ki,
-        1.0,
-    );
+    let margins = tuned_margins.unwrap_or_else(|| {
+        analyse(
+            &SpeedPlant::from_drive(
+                &drive,
+                PlantModel::Rigid,
+                match &spec.controller {
+                    ControllerSpace::Tune { tune } => tune.delay_us * 1e-6,
+                    _ => 0.0,
+                },
+            ),
+            drive.gains.speed_kp,
+            drive.gains.speed_ki,
+            1.0,
+        )
+    });
     phases.lap("margins", &mut since);
     let model = drive.model().map_err(|e| format!("accuracy grade: {e}"))?;
     phases.lap("model (stiffness curve, meshing error)", &mut since);

@@ -197,9 +197,36 @@ fn log_grid(lo: f64, hi: f64, per_decade: usize) -> Vec<f64> {
 
 /// |S(j w)| for gains (kp, ki).
 fn sensitivity(plant: &SpeedPlant, kp: f64, ki: f64, w: f64) -> f64 {
-    let g = plant.response(w);
-    let l = g * Complex::new(kp, -ki / w);
-    1.0 / (Complex::new(1.0, 0.0) + l).norm()
+    Point::of(plant, w).sensitivity(kp, ki)
+}
+
+/// A frequency of the tuner's grid and the plant's response there, which
+/// no gain changes: computed once per point, not at every look at |S|
+/// (the tuner reads each point's |S| about 40 times; the same numbers to
+/// the bit).
+#[derive(Debug, Clone, Copy)]
+struct Point {
+    w: f64,
+    g: Complex<f64>,
+}
+
+impl Point {
+    fn of(plant: &SpeedPlant, w: f64) -> Self {
+        Point {
+            w,
+            g: plant.response(w),
+        }
+    }
+
+    fn all(plant: &SpeedPlant, ws: &[f64]) -> Vec<Point> {
+        ws.iter().map(|&w| Point::of(plant, w)).collect()
+    }
+
+    /// |S(j w)| for gains (kp, ki).
+    fn sensitivity(&self, kp: f64, ki: f64) -> f64 {
+        let l = self.g * Complex::new(kp, -ki / self.w);
+        1.0 / (Complex::new(1.0, 0.0) + l).norm()
+    }
 }
 
 /// Tune the speed PI of a drive.
@@ -274,19 +301,19 @@ fn tune_plant_within(
 ) -> Result<TunedGains, TuneError> {
     target.validate()?;
     let (lo, hi) = frequency_range(plant);
-    let mut grid = log_grid(lo, hi, POINTS_PER_DECADE);
+    let mut grid = Point::all(plant, &log_grid(lo, hi, POINTS_PER_DECADE));
     // Scales: unit kp gives |L| = 1 near 100 rad/s on the rigid plant.
     let kp_scale = 1.0 / plant.response_no_delay(100.0).norm();
     let ki_scale = 100.0 * kp_scale;
 
     // A low, stable start: pure P small enough that |S| <= M_s everywhere.
     let mut kp0 = 0.05 * kp_scale;
-    let dense_check = log_grid(lo, hi, POINTS_PER_DECADE * 4);
+    let dense_check = Point::all(plant, &log_grid(lo, hi, POINTS_PER_DECADE * 4));
     let mut found = false;
     for _ in 0..60 {
         if dense_check
             .iter()
-            .all(|&w| sensitivity(plant, kp0, 0.0, w) <= target.ms)
+            .all(|p| p.sensitivity(kp0, 0.0) <= target.ms)
             && proportional_loop_stable(plant, kp0)
         {
             found = true;
@@ -315,21 +342,21 @@ fn tune_plant_within(
             // every iterate is feasible on the full grid.
             let (kp0, ki0) = (y[0] * kp_scale, y[1] * ki_scale);
             let threshold = 1.0 + ACTIVE_FRACTION * (target.ms - 1.0);
-            let mut active: Vec<f64> = grid
+            let mut active: Vec<Point> = grid
                 .iter()
                 .copied()
-                .filter(|&w| sensitivity(plant, kp0, ki0, w) >= threshold)
+                .filter(|p| p.sensitivity(kp0, ki0) >= threshold)
                 .collect();
             let next = loop {
                 budget.check()?;
-                let next = qp_step(plant, &active, y, kp_scale, ki_scale, target.ms)?;
+                let next = qp_step(&active, y, kp_scale, ki_scale, target.ms)?;
                 qp_solves += 1;
                 let (kp1, ki1) = (next[0] * kp_scale, next[1] * ki_scale);
-                let violated: Vec<f64> = grid
+                let violated: Vec<Point> = grid
                     .iter()
                     .copied()
-                    .filter(|&w| {
-                        sensitivity(plant, kp1, ki1, w) > target.ms && !active.contains(&w)
+                    .filter(|p| {
+                        p.sensitivity(kp1, ki1) > target.ms && !active.iter().any(|a| a.w == p.w)
                     })
                     .collect();
                 if violated.is_empty() {
@@ -369,9 +396,9 @@ fn tune_plant_within(
             };
             break;
         }
-        grid.extend(added);
-        grid.sort_by(|a, b| a.total_cmp(b));
-        grid.dedup();
+        grid.extend(added.into_iter().map(|w| Point::of(plant, w)));
+        grid.sort_by(|a, b| a.w.total_cmp(&b.w));
+        grid.dedup_by(|a, b| a.w == b.w);
     }
     let (kp, ki) = (y[0] * kp_scale, y[1] * ki_scale);
     if ki <= 0.0 {
@@ -400,8 +427,7 @@ fn tune_plant_within(
 
 /// One convex-concave step: the QP linearised at the scaled gains `y`.
 fn qp_step(
-    plant: &SpeedPlant,
-    grid: &[f64],
+    grid: &[Point],
     y: [f64; 2],
     kp_scale: f64,
     ki_scale: f64,
@@ -413,8 +439,7 @@ fn qp_step(
     let mut col0 = Vec::with_capacity(m);
     let mut col1 = Vec::with_capacity(m);
     let mut b = Vec::with_capacity(m);
-    for &w in grid {
-        let g = plant.response(w);
+    for &Point { w, g } in grid {
         let a_kp = g * kp_scale;
         let a_ki = g * Complex::new(0.0, -1.0 / w) * ki_scale;
         let z0 = Complex::new(1.0, 0.0) + g * Complex::new(kp0, -ki0 / w);
@@ -469,16 +494,17 @@ fn qp_step(
 
 /// Frequencies of the local maxima of |S| between grid points that exceed
 /// the bound by more than PEAK_TOLERANCE, by golden-section search.
-fn peak_frequencies(plant: &SpeedPlant, kp: f64, ki: f64, grid: &[f64], ms: f64) -> Vec<f64> {
-    let s: Vec<f64> = grid
-        .iter()
-        .map(|&w| sensitivity(plant, kp, ki, w))
-        .collect();
+fn peak_frequencies(plant: &SpeedPlant, kp: f64, ki: f64, grid: &[Point], ms: f64) -> Vec<f64> {
+    let s: Vec<f64> = grid.iter().map(|p| p.sensitivity(kp, ki)).collect();
     let mut out = Vec::new();
     for i in 1..grid.len() - 1 {
         if s[i] >= s[i - 1] && s[i] >= s[i + 1] {
-            let (w, peak) = golden_max(|w| sensitivity(plant, kp, ki, w), grid[i - 1], grid[i + 1]);
-            if peak > ms * (1.0 + PEAK_TOLERANCE) && !grid.contains(&w) {
+            let (w, peak) = golden_max(
+                |w| sensitivity(plant, kp, ki, w),
+                grid[i - 1].w,
+                grid[i + 1].w,
+            );
+            if peak > ms * (1.0 + PEAK_TOLERANCE) && !grid.iter().any(|p| p.w == w) {
                 out.push(w);
             }
         }
@@ -697,6 +723,28 @@ mod tests {
 
     fn rigid() -> SpeedPlant {
         SpeedPlant::from_drive(&FeedDrive::paper(), PlantModel::Rigid, 0.0)
+    }
+
+    /// A trial stores the tuner's own margins when the tuning plant is the
+    /// rigid one with b = 1 instead of scanning again: they are the scan of
+    /// the tuned gains on the drive with its tuned current gains, to the bit.
+    #[test]
+    fn tuned_margins_are_the_margins_of_the_tuned_drive() {
+        for bandwidth in [None, Some(3000.0)] {
+            let target = TuneTarget {
+                ms: 1.4,
+                plant: PlantModel::Rigid,
+                delay_s: 250e-6,
+                setpoint_weight: 1.0,
+                current_bandwidth_rad_s: bandwidth,
+            };
+            let mut drive = FeedDrive::paper();
+            let tuned = tune(&drive, &target).unwrap();
+            drive.gains.current_kp = tuned.current_kp;
+            drive.gains.current_ki = tuned.current_ki;
+            let plant = SpeedPlant::from_drive(&drive, PlantModel::Rigid, 250e-6);
+            assert_eq!(tuned.margins, analyse(&plant, tuned.kp, tuned.ki, 1.0));
+        }
     }
 
     /// MODEL.md section 10: the paper's speed gains on the rigid coupled
