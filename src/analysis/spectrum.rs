@@ -21,6 +21,9 @@ struct Plan {
     scratch: Vec<Complex<f64>>,
     window: Vec<f64>,
     gain: f64,
+    /// The transform's input and output, kept with the plan: a spectrum
+    /// of 40 000 samples would otherwise fault in 640 kB of fresh pages.
+    buffer: Vec<Complex<f64>>,
 }
 
 /// A thread's plans by length. A study's trials share a window length,
@@ -62,6 +65,7 @@ impl Plans {
             fft,
             window,
             gain,
+            buffer: Vec::with_capacity(n),
         };
         self.by_length.push((n, plan));
         &mut self.by_length.last_mut().expect("just pushed").1
@@ -126,13 +130,16 @@ impl Spectrum {
             scratch,
             window,
             gain,
+            buffer: buf,
         } = plans.of(n);
-        let mut buf: Vec<Complex<f64>> = signal
-            .iter()
-            .zip(window.iter())
-            .map(|(x, w)| Complex::new((x - mean) * w, 0.0))
-            .collect();
-        fft.process_with_scratch(&mut buf, scratch);
+        buf.clear();
+        buf.extend(
+            signal
+                .iter()
+                .zip(window.iter())
+                .map(|(x, w)| Complex::new((x - mean) * w, 0.0)),
+        );
+        fft.process_with_scratch(buf, scratch);
         let half = n / 2 + 1;
         Self {
             resolution_hz: sample_rate_hz / n as f64,

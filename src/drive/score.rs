@@ -356,13 +356,12 @@ fn score_with(
         characteristic.f_shaft_hz,
     );
     let range = first..first + window.samples;
-    let cut = |col: &[f64]| col[range.clone()].to_vec();
     let (te, acc, speed) = (
-        cut(&rec.transmission_error_um),
-        cut(&rec.load_accel_m_s2),
-        cut(&rec.motor_speed_rpm),
+        &rec.transmission_error_um[range.clone()],
+        &rec.load_accel_m_s2[range.clone()],
+        &rec.motor_speed_rpm[range.clone()],
     );
-    let stats = error_stats(&rec.time_s[range.clone()], &te, f64::NEG_INFINITY)
+    let stats = error_stats(&rec.time_s[range.clone()], te, f64::NEG_INFINITY)
         .expect("validated: the window holds samples");
     let fit = OrderFit::new(
         window,
@@ -370,12 +369,12 @@ fn score_with(
     );
     let analysed = if baseline {
         vec![
-            fit.analyse_each(&te),
-            fit.analyse_each(&acc),
-            fit.analyse_each(&speed),
+            fit.analyse_each(te),
+            fit.analyse_each(acc),
+            fit.analyse_each(speed),
         ]
     } else {
-        fit.analyse_all(&[&te, &acc, &speed])
+        fit.analyse_all(&[te, acc, speed])
     };
     let mut analysed = analysed.into_iter();
     let mut next = || analysed.next().expect("three signals in, three out");
