@@ -79,7 +79,7 @@ impl MeshingError {
     }
 
     /// e and de/dtheta together (one pair of sin_cos calls).
-    #[inline]
+    #[inline(always)]
     pub fn error_and_slope(&self, pinion_angle_rad: f64) -> (f64, f64) {
         let z = self.teeth as f64;
         let (sa, ca) = crate::numeric::sin_cos(pinion_angle_rad + self.phase_shaft_rad);

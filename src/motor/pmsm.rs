@@ -122,7 +122,7 @@ impl DeadTime {
     /// for phase currents `i` at electrical angle `theta_e`: inverse Park and
     /// Clarke to the phases, the drop per phase, and back, with one sin_cos
     /// (the b and c axes are the a axis turned by -+120 deg).
-    #[inline]
+    #[inline(always)]
     pub fn voltage_error_dq(&self, i: Dq, theta_e: f64) -> Dq {
         const C120: f64 = -0.5;
         const S120: f64 = 0.866_025_403_784_438_6;
