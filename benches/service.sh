@@ -17,12 +17,15 @@ work=$(mktemp -d)
 server=
 trap '[ -n "$server" ] && kill $server 2>/dev/null; rm -rf "$work"' EXIT
 
-# The study: 600 trials of 10 s paper-coupled runs (about 12 s on 2 cores).
+# The study: 1500 trials of 10 s paper-coupled runs (about 23 s on 2
+# cores), long enough to outlast the 16 s of reads: the throughput under
+# load is the trials done while the reads ran (a study that ended first
+# would cap it at 1500 / 16 s).
 cat > "$work/spec.json" <<'JSON'
 {"name":"service bench","scenario":{"duration_s":10},
  "gear":{"helix_deg":{"range":[12,28]},"grade":{"range":[4,9],"int":true}},
  "objectives":[{"metric":"te_rms_um","direction":"min"}],
- "sampler":{"kind":"lhs","trials":600,"seed":9}}
+ "sampler":{"kind":"lhs","trials":1500,"seed":9}}
 JSON
 
 # The CLI's wall time, before and after the services (the machine's speed
@@ -49,11 +52,12 @@ run_service() {
     t0=$(date +%s.%N)
     hey -z 8s -c 4 -q 50 "http://$addr/v1/studies/1" > "$dir/study.txt"
     hey -z 8s -c 4 -q 50 "http://$addr/v1/studies/1/trials?limit=100" > "$dir/trials.txt"
-    while ! curl -s "http://$addr/v1/studies/1" | grep -q '"state":"done"'; do sleep 0.05; done
     t1=$(date +%s.%N)
+    local done_then
+    done_then=$(curl -s "http://$addr/v1/studies/1" | python3 -c "import json,sys;print(json.load(sys.stdin)['trials_done'])")
     kill $server 2>/dev/null || true
     wait $server 2>/dev/null || true
-    echo "$t0 $t1" > "$dir/times"
+    echo "$t0 $t1 $done_then" > "$dir/times"
 }
 run_service before --trial-nice 0 --no-page-cache
 run_service nice --no-page-cache
@@ -70,7 +74,8 @@ def pct(path, p):
 def rate(path):
     m = re.search(r"Requests/sec:\s+([0-9.]+)", open(path).read())
     return float(m.group(1)) if m else float("nan")
-print(f"study of 600 trials through the CLI: {600 / cli_s:.1f} trials/s (before the services {600 / cli_a:.1f}, after {600 / cli_b:.1f})")
+n = 1500
+print(f"study of {n} trials through the CLI: {n / cli_s:.1f} trials/s (before the services {n / cli_a:.1f}, after {n / cli_b:.1f})")
 for label, what in (
     ("before", "trial threads at nice 0, no page cache (before)"),
     ("nice", "trial threads at nice 10, no page cache"),
@@ -81,7 +86,8 @@ for label, what in (
     for name in ("study", "trials"):
         f = f"{d}/{name}.txt"
         print(f"  GET /v1/studies/1{'/trials?limit=100' if name == 'trials' else ''}: {rate(f):.0f} req/s, p50 {pct(f, 50):.2f} ms, p99 {pct(f, 99):.2f} ms (goal p99 <= 10 ms)")
-    t0, t1 = map(float, open(f"{d}/times").read().split())
-    svc_s = t1 - t0
-    print(f"  study under read load: {600 / svc_s:.1f} trials/s ({(600 / svc_s) / (600 / cli_s) * 100:.0f} % of the CLI; goal >= 90 %)")
+    t0, t1, done = map(float, open(f"{d}/times").read().split())
+    rate_svc = done / (t1 - t0)
+    note = "" if done < n else " (the study ended during the reads: a lower bound)"
+    print(f"  study under read load: {rate_svc:.1f} trials/s, {done:.0f} trials in {t1 - t0:.1f} s ({rate_svc / (n / cli_s) * 100:.0f} % of the CLI; goal >= 90 %){note}")
 PY

@@ -116,11 +116,14 @@ fn main() {
         ];
         let t = Instant::now();
         let fit = OrderFit::new(w, &orders(&c, false, 0.5 * rate));
-        let rests: Vec<Vec<f64>> = cols.iter().map(|x| fit.analyse(x).1).collect();
+        // As a trial scores: the three signals' orders together, then the
+        // spectra of the TE and acceleration residuals over their smooth
+        // tail (a trial takes no speed spectrum).
+        let rests: Vec<Vec<f64>> = fit.analyse_all(&cols).into_iter().map(|r| r.1).collect();
         let ord = ms(t);
         let t = Instant::now();
-        for r in &rests {
-            std::hint::black_box(Spectrum::of(r, rate));
+        for r in &rests[..2] {
+            std::hint::black_box(Spectrum::of_smooth_tail(r, rate));
         }
         let fft = ms(t);
         std::hint::black_box(score_coupled(&model, &sc, &run));

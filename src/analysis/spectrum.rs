@@ -196,7 +196,7 @@ impl Spectrum {
 pub fn smooth_len_at_most(n: usize) -> usize {
     let smooth = |mut m: usize| {
         for p in [2, 3, 5, 7] {
-            while m % p == 0 {
+            while m.is_multiple_of(p) {
                 m /= p;
             }
         }
@@ -378,7 +378,7 @@ mod tests {
             assert!(m <= n && n - m <= n / 25, "{n} -> {m}");
             let mut r = m;
             for p in [2, 3, 5, 7] {
-                while r % p == 0 {
+                while r.is_multiple_of(p) {
                     r /= p;
                 }
             }

@@ -218,7 +218,12 @@ pub fn same_fit(a: &CoupledScores, b: &CoupledScores) -> bool {
         format!(
             "{:?}",
             (
-                (s.te_mean_um, s.te_rms_um, s.te_pp_um, s.final_displacement_mm),
+                (
+                    s.te_mean_um,
+                    s.te_rms_um,
+                    s.te_pp_um,
+                    s.final_displacement_mm
+                ),
                 (s.window_start_s, s.window_s, s.window_revolutions),
                 (&s.te_orders, &s.accel_orders, &s.speed_orders),
                 &s.characteristic,

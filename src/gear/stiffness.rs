@@ -586,7 +586,11 @@ impl StiffnessCurve {
         let x = (mesh_phase - floor(mesh_phase)) * n as f64 - 0.5;
         let xf = floor(x);
         let t = x - xf;
-        let i = if xf < 0.0 { n - 1 } else { (xf as usize).min(n - 1) };
+        let i = if xf < 0.0 {
+            n - 1
+        } else {
+            (xf as usize).min(n - 1)
+        };
         let j = if i + 1 == n { 0 } else { i + 1 };
         self.samples_n_per_m[i] * (1.0 - t) + self.samples_n_per_m[j] * t
     }
