@@ -2,8 +2,8 @@
 //! (MODEL.md sections 1, 5, 6), SI units.
 
 use crate::gear::excitation::MeshingError;
-use crate::gear::stiffness::{MeshStiffness, StiffnessCurve};
 use crate::gear::{AccuracyError, GearDesign};
+use crate::gear::{MeshStiffness, StiffnessCurve};
 use crate::motor::{ControlGains, PmsmParams, VectorControl};
 use serde::{Deserialize, Serialize};
 

@@ -13,14 +13,18 @@
 pub mod accuracy;
 pub mod excitation;
 pub mod geometry;
+pub mod iso6336;
 pub mod stiffness;
+pub mod stiffness_curve;
 
 use serde::{Deserialize, Serialize};
 
 pub use accuracy::{AccuracyError, Tolerances};
 pub use excitation::MeshingError;
 pub use geometry::Geometry;
-pub use stiffness::{Iso6336Stiffness, MeshStiffness, StiffnessCurve};
+pub use iso6336::Iso6336Stiffness;
+pub use stiffness::MeshStiffness;
+pub use stiffness_curve::StiffnessCurve;
 
 /// What the pinion meshes with.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]

@@ -4,7 +4,8 @@
 //! beside feedopt's. The keys are a stable interface.
 
 use crate::gear::accuracy::{design_tolerances, AccuracyError, Tolerances};
-use crate::gear::stiffness::{iso6336, Iso6336Reading, MeshStiffness};
+use crate::gear::iso6336::{iso6336, Iso6336Reading};
+use crate::gear::stiffness::MeshStiffness;
 use crate::gear::{GearDesign, Mate};
 use serde::Serialize;
 

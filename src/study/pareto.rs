@@ -170,6 +170,10 @@ mod tests {
         }
     }
 
+    fn metrics(pairs: &[(&str, f64)]) -> Metrics {
+        pairs.iter().map(|(k, v)| (k.to_string(), *v)).collect()
+    }
+
     #[test]
     fn three_objectives_and_constraints() {
         let spec: StudySpec = serde_json::from_str(
@@ -177,11 +181,8 @@ mod tests {
                 "constraints":[{"metric":"te_pp_um","max":10}],"sampler":{"kind":"random","trials":1},"grade_costs":{"6":1}}"#,
         )
         .unwrap();
-        let m = |rms: f64, cost: f64, pp: f64| -> Metrics {
-            [("te_rms_um", rms), ("cost", cost), ("te_pp_um", pp)]
-                .iter()
-                .map(|(k, v)| (k.to_string(), *v))
-                .collect()
+        let m = |rms: f64, cost: f64, pp: f64| {
+            metrics(&[("te_rms_um", rms), ("cost", cost), ("te_pp_um", pp)])
         };
         // Trial 3 dominates everything but violates the constraint: it must not rank.
         let trials = vec![
@@ -209,11 +210,8 @@ mod tests {
                 "sampler":{"kind":"random","trials":1}}"#,
         )
         .unwrap();
-        let m = |ms: f64, pm: f64, mean: f64| -> Metrics {
-            [("ms", ms), ("phase_margin_deg", pm), ("te_mean_um", mean)]
-                .iter()
-                .map(|(k, v)| (k.to_string(), *v))
-                .collect()
+        let m = |ms: f64, pm: f64, mean: f64| {
+            metrics(&[("ms", ms), ("phase_margin_deg", pm), ("te_mean_um", mean)])
         };
         let inside = margins(&spec, &m(1.2, 60.0, 0.5));
         assert!((inside[0] - (1.2f64 / 1.6).ln()).abs() < 1e-15);

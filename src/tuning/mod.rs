@@ -1,15 +1,16 @@
 //! Tuning of the servo loops (MODEL.md section 10): the speed-loop plant's
-//! frequency response ([`response`]) and the M_s-constrained maximisation
-//! of the speed PI's integral gain by a sequence of QPs ([`pi`]). The
+//! frequency response ([`response`]), the margins of a speed PI on it
+//! ([`margins`]) and the M_s-constrained maximisation of the speed PI's
+//! integral gain by a sequence of QPs ([`pi`]). The
 //! current PIs are set by pole-zero cancellation
 //! ([`crate::motor::control::current_pi_by_cancellation`]).
 
+pub mod margins;
 pub mod pi;
 pub mod response;
 
-pub use pi::{
-    analyse, tune, tune_plant, tune_within, Margins, TuneError, TuneStop, TuneTarget, TunedGains,
-};
+pub use margins::{analyse, Margins};
+pub use pi::{tune, tune_plant, tune_within, TuneError, TuneStop, TuneTarget, TunedGains};
 
 /// The ranges of the tuner's inputs (see [`crate::range`]). Gains are the
 /// speed PI's (A per rad/s, A per rad) and the current PIs' (V/A, V/(A s)).

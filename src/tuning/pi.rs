@@ -18,14 +18,18 @@
 //! dT / (K_t k_i) (the speed integrator must supply dT / K_t of current),
 //! which is why k_i is the figure of merit.
 
-use super::response::{pade, PlantModel, SpeedPlant};
+use super::margins::{
+    analyse, closed_loop, closed_loop_stable, frequency_range, golden_max, log_grid, sensitivity,
+    Margins, Point, POINTS_PER_DECADE,
+};
+use super::response::{PlantModel, SpeedPlant};
 use crate::budget::Budget;
 use crate::drive::FeedDrive;
 use crate::motor::control::current_pi_by_cancellation;
-use crate::numeric::{eigenvalues, phi_propagators};
+use crate::numeric::eigenvalues;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
-use nalgebra::{Complex, DMatrix};
+use nalgebra::Complex;
 use serde::Serialize;
 
 /// What to tune for.
@@ -103,23 +107,6 @@ pub enum TuneError {
     OutOfBudget(#[from] crate::budget::OutOfBudget),
 }
 
-/// Robustness and performance of a speed PI on a plant.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Margins {
-    /// max |S| on the dense grid.
-    pub ms: f64,
-    pub ms_frequency_rad_s: f64,
-    pub phase_margin_deg: f64,
-    /// `None` when the phase never crosses -180 deg (infinite margin).
-    pub gain_margin_db: Option<f64>,
-    pub crossover_rad_s: f64,
-    /// Integrated speed error per N m of load-torque step, rad/(N m).
-    pub load_step_ie_rad_per_n_m: f64,
-    /// Overshoot of a speed step with set-point weight b, percent.
-    pub step_overshoot_pct: f64,
-    pub stable: bool,
-}
-
 /// Why the tuner stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -167,8 +154,6 @@ pub struct TunedGains {
     pub stopped: TuneStop,
 }
 
-/// Working grid: log-spaced, this many points per decade.
-const POINTS_PER_DECADE: usize = 60;
 const MAX_ITERATIONS: usize = 300;
 const STEP_TOLERANCE: f64 = 1e-9;
 /// Refinement passes at most, and how far above M_s a peak between grid
@@ -179,55 +164,6 @@ const PROXIMAL: f64 = 1e-3;
 /// Rows enter the QP where |S| is at least this fraction of the way from 1
 /// to M_s at the current gains (|S| ~ 1 wherever the loop gain is small).
 const ACTIVE_FRACTION: f64 = 0.5;
-
-/// Frequency range of the grids: four decades below and two above the
-/// plant's "rigid crossover" K_t / (J w) = 1 at unit gain scale, clipped to
-/// [1e-2, 1e6] rad/s.
-fn frequency_range(plant: &SpeedPlant) -> (f64, f64) {
-    (1e-1, 2e5_f64.max(10.0 / plant.delay_s.max(1e-9)).min(1e6))
-}
-
-fn log_grid(lo: f64, hi: f64, per_decade: usize) -> Vec<f64> {
-    let decades = (hi / lo).log10();
-    let n = (decades * per_decade as f64).ceil() as usize + 1;
-    (0..n)
-        .map(|k| lo * 10f64.powf(decades * k as f64 / (n - 1) as f64))
-        .collect()
-}
-
-/// |S(j w)| for gains (kp, ki).
-fn sensitivity(plant: &SpeedPlant, kp: f64, ki: f64, w: f64) -> f64 {
-    Point::of(plant, w).sensitivity(kp, ki)
-}
-
-/// A frequency of the tuner's grid and the plant's response there, which
-/// no gain changes: computed once per point, not at every look at |S|
-/// (the tuner reads each point's |S| about 40 times; the same numbers to
-/// the bit).
-#[derive(Debug, Clone, Copy)]
-struct Point {
-    w: f64,
-    g: Complex<f64>,
-}
-
-impl Point {
-    fn of(plant: &SpeedPlant, w: f64) -> Self {
-        Point {
-            w,
-            g: plant.response(w),
-        }
-    }
-
-    fn all(plant: &SpeedPlant, ws: &[f64]) -> Vec<Point> {
-        ws.iter().map(|&w| Point::of(plant, w)).collect()
-    }
-
-    /// |S(j w)| for gains (kp, ki).
-    fn sensitivity(&self, kp: f64, ki: f64) -> f64 {
-        let l = self.g * Complex::new(kp, -ki / self.w);
-        1.0 / (Complex::new(1.0, 0.0) + l).norm()
-    }
-}
 
 /// Tune the speed PI of a drive.
 pub fn tune(drive: &FeedDrive, target: &TuneTarget) -> Result<TunedGains, TuneError> {
@@ -512,92 +448,6 @@ fn peak_frequencies(plant: &SpeedPlant, kp: f64, ki: f64, grid: &[Point], ms: f6
     out
 }
 
-/// Maximum of a unimodal f on [a, b] (in log frequency), 60 golden steps.
-fn golden_max(f: impl Fn(f64) -> f64, a: f64, b: f64) -> (f64, f64) {
-    let phi = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut lo, mut hi) = (a.ln(), b.ln());
-    let mut x1 = hi - phi * (hi - lo);
-    let mut x2 = lo + phi * (hi - lo);
-    let (mut f1, mut f2) = (f(x1.exp()), f(x2.exp()));
-    for _ in 0..60 {
-        if f1 < f2 {
-            lo = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = lo + phi * (hi - lo);
-            f2 = f(x2.exp());
-        } else {
-            hi = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = hi - phi * (hi - lo);
-            f1 = f(x1.exp());
-        }
-    }
-    let x = 0.5 * (lo + hi);
-    (x.exp(), f(x.exp()))
-}
-
-/// Closed-loop state matrix of the speed loop (delay by a 4th-order Pade
-/// approximant) and its input and output for a speed step with set-point
-/// weight b: i* = kp (b r - w) + ki int(r - w).
-pub fn closed_loop(
-    plant: &SpeedPlant,
-    kp: f64,
-    ki: f64,
-    b: f64,
-) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
-    let (ap, bp, cp) = plant.state_space();
-    let (ad, bd, cd, dd) = pade(plant.delay_s, 4);
-    let (np, nd) = (ap.nrows(), ad.nrows());
-    let n = np + nd + 1;
-    let mut a = DMatrix::zeros(n, n);
-    let mut bin = DMatrix::zeros(n, 1);
-    // Controller output i*_c = -kp y + ki I + kp b r, y = cp x_p.
-    // Delay: x_d' = ad x_d + bd i*_c; plant input u = cd x_d + dd i*_c.
-    let ic_x = |j: usize| -> f64 {
-        // coefficient of state j in i*_c
-        if j < np {
-            -kp * cp[(0, j)]
-        } else if j == np + nd {
-            ki
-        } else {
-            0.0
-        }
-    };
-    for i in 0..np {
-        for j in 0..np {
-            a[(i, j)] += ap[(i, j)];
-        }
-        for j in 0..n {
-            a[(i, j)] += bp[(i, 0)] * dd * ic_x(j);
-        }
-        for j in 0..nd {
-            a[(i, np + j)] += bp[(i, 0)] * cd[(0, j)];
-        }
-        bin[(i, 0)] += bp[(i, 0)] * dd * kp * b;
-    }
-    for i in 0..nd {
-        for j in 0..nd {
-            a[(np + i, np + j)] += ad[(i, j)];
-        }
-        for j in 0..n {
-            a[(np + i, j)] += bd[(i, 0)] * ic_x(j);
-        }
-        bin[(np + i, 0)] += bd[(i, 0)] * kp * b;
-    }
-    // I' = r - y
-    for j in 0..np {
-        a[(n - 1, j)] -= cp[(0, j)];
-    }
-    bin[(n - 1, 0)] = 1.0;
-    let mut c = DMatrix::zeros(1, n);
-    for j in 0..np {
-        c[(0, j)] = cp[(0, j)];
-    }
-    (a, bin, c)
-}
-
 /// With k_i = 0 the speed integrator is a decoupled zero eigenvalue; the
 /// loop is stable when every other eigenvalue lies in the left half plane.
 fn proportional_loop_stable(plant: &SpeedPlant, kp: f64) -> bool {
@@ -607,123 +457,10 @@ fn proportional_loop_stable(plant: &SpeedPlant, kp: f64) -> bool {
     eigenvalues(&a.view((0, 0), (n, n)).into_owned()).is_some_and(|l| l.iter().all(|l| l.re < 0.0))
 }
 
-fn closed_loop_stable(plant: &SpeedPlant, kp: f64, ki: f64) -> bool {
-    let (a, _, _) = closed_loop(plant, kp, ki, 1.0);
-    eigenvalues(&a).is_some_and(|l| l.iter().all(|l| l.re < 0.0))
-}
-
-/// Margins, crossover and predictions of a speed PI on a plant. The scan
-/// runs at four times the tuner's grid density; every local maximum of |S|
-/// is then refined by golden section (so M_s is the true peak, not a grid
-/// value), and every gain and phase crossover by bisection.
-pub fn analyse(plant: &SpeedPlant, kp: f64, ki: f64, setpoint_weight: f64) -> Margins {
-    let (lo, hi) = frequency_range(plant);
-    let scan = log_grid(lo, hi, POINTS_PER_DECADE * 4);
-    let loop_at = |w: f64| plant.response(w) * Complex::new(kp, -ki / w);
-    let s_at = |w: f64| 1.0 / (Complex::new(1.0, 0.0) + loop_at(w)).norm();
-    let ls: Vec<Complex<f64>> = scan.iter().map(|&w| loop_at(w)).collect();
-    let sv: Vec<f64> = ls
-        .iter()
-        .map(|l| 1.0 / (Complex::new(1.0, 0.0) + l).norm())
-        .collect();
-    let (mut ms, mut ms_w) = (sv[0], scan[0]);
-    for i in 1..scan.len() - 1 {
-        if sv[i] >= sv[i - 1] && sv[i] >= sv[i + 1] {
-            let (w, peak) = golden_max(s_at, scan[i - 1], scan[i + 1]);
-            if peak > ms {
-                ms = peak;
-                ms_w = w;
-            }
-        }
-    }
-    let mut crossover = None;
-    let mut pm = f64::INFINITY;
-    let mut gm: Option<f64> = None;
-    for i in 1..scan.len() {
-        let (w0, w) = (scan[i - 1], scan[i]);
-        let (l0, l) = (ls[i - 1], ls[i]);
-        if (l0.norm() - 1.0) * (l.norm() - 1.0) <= 0.0 && l0.norm() != l.norm() {
-            let wc = bisect(|w| loop_at(w).norm() - 1.0, w0, w);
-            let margin = 180.0 + loop_at(wc).arg().to_degrees();
-            pm = pm.min(margin);
-            crossover.get_or_insert(wc);
-        }
-        if l0.im * l.im <= 0.0 && (l0.re < 0.0 || l.re < 0.0) && l0.im != l.im {
-            let w180 = bisect(|w| loop_at(w).im, w0, w);
-            let l180 = loop_at(w180);
-            if l180.re < 0.0 {
-                let g = -20.0 * l180.norm().log10();
-                gm = Some(gm.map_or(g, |x: f64| x.min(g)));
-            }
-        }
-    }
-    let stable = closed_loop_stable(plant, kp, ki);
-    Margins {
-        ms,
-        ms_frequency_rad_s: ms_w,
-        phase_margin_deg: pm,
-        gain_margin_db: gm,
-        crossover_rad_s: crossover.unwrap_or(f64::NAN),
-        load_step_ie_rad_per_n_m: 1.0 / (plant.torque_constant_n_m_per_a * ki),
-        step_overshoot_pct: match (stable, crossover) {
-            (true, Some(wc)) => step_overshoot(plant, kp, ki, setpoint_weight, wc),
-            _ => f64::NAN,
-        },
-        stable,
-    }
-}
-
-fn bisect(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
-    let mut fa = f(a);
-    for _ in 0..80 {
-        let m = (a * b).sqrt();
-        let fm = f(m);
-        if fa * fm <= 0.0 {
-            b = m;
-        } else {
-            a = m;
-            fa = fm;
-        }
-    }
-    (a * b).sqrt()
-}
-
-/// Overshoot of the unit speed step response of the closed loop, percent,
-/// over 60 crossover periods at 100 samples a period (exact discretisation
-/// of the linear loop).
-fn step_overshoot(plant: &SpeedPlant, kp: f64, ki: f64, b: f64, crossover: f64) -> f64 {
-    let (a, bin, c) = closed_loop(plant, kp, ki, b);
-    let n = a.nrows();
-    let period = std::f64::consts::TAU / crossover;
-    let h = period / 100.0;
-    let (phi, gamma, _) = phi_propagators(&a, h);
-    let g = &gamma * &bin;
-    let mut x = vec![0.0; n];
-    let mut next = vec![0.0; n];
-    let mut peak = f64::NEG_INFINITY;
-    for _ in 0..(100 * 60) {
-        for i in 0..n {
-            let mut v = g[(i, 0)];
-            for j in 0..n {
-                v += phi[(i, j)] * x[j];
-            }
-            next[i] = v;
-        }
-        std::mem::swap(&mut x, &mut next);
-        let y: f64 = (0..n).map(|j| c[(0, j)] * x[j]).sum();
-        peak = peak.max(y);
-    }
-    (peak - 1.0) * 100.0
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::drive::FeedDrive;
-
-    fn rigid() -> SpeedPlant {
-        SpeedPlant::from_drive(&FeedDrive::paper(), PlantModel::Rigid, 0.0)
-    }
 
     /// A trial stores the tuner's own margins when the tuning plant is the
     /// rigid one with b = 1 instead of scanning again: they are the scan of
@@ -745,20 +482,6 @@ mod tests {
             let plant = SpeedPlant::from_drive(&drive, PlantModel::Rigid, 250e-6);
             assert_eq!(tuned.margins, analyse(&plant, tuned.kp, tuned.ki, 1.0));
         }
-    }
-
-    /// MODEL.md section 10: the paper's speed gains on the rigid coupled
-    /// drive have M_s about 1.58 and a phase margin about 37 deg.
-    #[test]
-    fn papers_gains_on_the_rigid_drive() {
-        let m = analyse(&rigid(), 0.013, 1.3, 1.0);
-        assert!((m.ms - 1.58).abs() < 0.02, "M_s {}", m.ms);
-        assert!(
-            (m.phase_margin_deg - 37.0).abs() < 1.5,
-            "PM {}",
-            m.phase_margin_deg
-        );
-        assert!(m.stable);
     }
 
     #[test]
@@ -798,7 +521,7 @@ mod tests {
     /// dense-grid M_s within the bound; the best agrees with the CCP.
     #[test]
     fn brute_force_agrees_on_ki_within_1_percent() {
-        let plant = rigid();
+        let plant = SpeedPlant::from_drive(&FeedDrive::paper(), PlantModel::Rigid, 0.0);
         let ms = 1.4;
         let t = tune_plant(&plant, &TuneTarget::default()).unwrap();
         let (lo, hi) = frequency_range(&plant);
