@@ -184,7 +184,7 @@ fn a_sweep_draws_its_campbell_map_and_a_trial_its_orders_in_chromium() {
 
 /// The study of the issue: helix and face width over ranges, the speed
 /// gain on a log range, TE RMS minimised with a stability constraint.
-const ADAPTIVE_SPEC: &str = r#"{"name":"p","scenario":{"feed_mm_s":200,"revolutions":1},"gear":{"helix_deg":{"range":[12,28]},"face_width_mm":{"range":[20,40]}},"controller":{"speed_kp":{"range":[0.005,0.05],"log":true},"speed_ki":5,"current_kp":200,"current_ki":10000},"objectives":[{"metric":"te_rms_um","direction":"min"}],"constraints":[{"metric":"ms","max":1.6}],"sampler":{"kind":"tpe","trials":24}}"#;
+const ADAPTIVE_SPEC: &str = r#"{"name":"p","scenario":{"feed_mm_s":200,"revolutions":1},"gear":{"helix_deg":{"range":[12,28]},"face_width_mm":{"range":[20,40]}},"controller":{"speed_kp":{"range":[0.005,0.05],"log":true},"speed_ki":5,"current_kp":200,"current_ki":10000},"objectives":[{"metric":"te_rms_um","direction":"min"}],"constraints":[{"metric":"ms","max":2.4}],"sampler":{"kind":"tpe","trials":24}}"#;
 
 fn json(addr: &str, path: &str) -> serde_json::Value {
     let (status, _, body) = common::http::request(addr, "GET", path, None, &[]);
@@ -254,9 +254,9 @@ fn an_adaptive_study_draws_parallel_coordinates_a_sorted_table_and_a_comparison(
     );
     let feasible_rest = done
         .iter()
-        .filter(|t| t["metrics"]["ms"].as_f64().unwrap() <= 1.6)
+        .filter(|t| t["metrics"]["ms"].as_f64().unwrap() <= 2.4)
         .count();
-    assert_eq!(feasible, feasible_rest, "feasible lines: ms <= 1.6");
+    assert_eq!(feasible, feasible_rest, "feasible lines: ms <= 2.4");
     if infeasible > 0 {
         let line = parallel
             .split("class=\"trial infeasible\"")

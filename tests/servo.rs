@@ -6,7 +6,7 @@
 mod common;
 
 use common::fixture::TempDir;
-use feedopt::study::{evaluate, sample, Outcome, StudySpec};
+use feedopt::study::{evaluate, sample, Metrics, Outcome, StudySpec};
 use serde_json::Value;
 use std::process::Command;
 
@@ -71,29 +71,53 @@ fn a_high_gain_speed_loop_fails_under_sampled_control_with_its_reason() {
         .unwrap();
     let text = String::from_utf8(csv.stdout).unwrap();
     let row = text.lines().nth(1).expect("one trial");
+    // Flagged before it runs: on the sampled drive's own speed loop the
+    // gain is still above 1 at the loop's Nyquist frequency.
     assert!(
-        row.contains("failed") && row.contains("simulation diverged at t = 0.00"),
+        row.contains("failed")
+            && row.contains("leaves the sampled drive's speed loop unstable")
+            && row.contains("Nyquist frequency"),
         "{row}"
     );
+    // And the run itself diverges within milliseconds, as the flag says.
+    let mut drive = feedopt::drive::FeedDrive::paper();
+    drive.gains.speed_kp = 900.0;
+    let mut scenario = feedopt::drive::CoupledScenario::paper();
+    scenario.duration_s = 2.0;
+    scenario.control = feedopt::drive::servo::Control::Sampled;
+    let error = feedopt::drive::simulate_coupled(&drive.model().unwrap(), &scenario)
+        .err()
+        .expect("kp 900 diverges under sampled control")
+        .to_string();
+    assert!(error.contains("simulation diverged at t = 0.00"), "{error}");
 }
 
 /// A study over the new controller space, each design tuned (speed PI for
-/// M_s 1.4 with 2 ms of delay, k_v for M_s 1.4 on its own position loop):
+/// M_s 1.4 on the sampled drive's own speed loop, k_v for M_s 1.4 on its
+/// own position loop):
 /// the full-closed loop, reading the carriage, takes out the transmission
 /// error's low orders that the semi-closed one cannot see, so its
 /// following error is smaller by more than the semi-closed run's mesh line.
+/// Semi- against full-closed on the paper drive's gains (speed PI 0.013 /
+/// 1.3, k_v 20 1/s), sampled.
+const PAPER_FEEDBACK_STUDY: &str = r#"{"name": "semi against full closed, paper gains",
+    "scenario": {"feed_mm_s": 50, "revolutions": 1, "position_loop": true},
+    "controller": {"servo": {"position_feedback": ["semi_closed", "full_closed"]}},
+    "objectives": [{"metric": "te_rms_um", "direction": "min"}],
+    "sampler": {"kind": "grid", "trials": 2}}"#;
+
 /// Semi- against full-closed, each tuned: the study of the tests below.
 const FEEDBACK_STUDY: &str = r#"{"name": "semi against full closed",
     "scenario": {"feed_mm_s": 50, "revolutions": 1, "position_loop": true, "control": "sampled"},
-    "controller": {"tune": {"ms": 1.4, "delay_us": 2000, "position_ms": 1.4},
+    "controller": {"tune": {"ms": 1.4, "position_ms": 1.4},
                    "servo": {"position_feedback": ["semi_closed", "full_closed"]}},
     "objectives": [{"metric": "te_rms_um", "direction": "min"},
                    {"metric": "bandwidth_hz", "direction": "max"}],
     "sampler": {"kind": "grid", "trials": 2}}"#;
 
-#[test]
-fn full_closed_beats_semi_closed_by_more_than_the_mesh_line() {
-    let s = spec(FEEDBACK_STUDY);
+/// Both feedbacks' trials of a study, in that order, with their metrics.
+fn semi_and_full(json: &str) -> (Metrics, Metrics) {
+    let s = spec(json);
     let trials = sample(&s);
     assert_eq!(trials.len(), 2);
     let metrics: Vec<_> = trials
@@ -103,20 +127,98 @@ fn full_closed_beats_semi_closed_by_more_than_the_mesh_line() {
             other => panic!("{p:?}: {other:?}"),
         })
         .collect();
-    let (semi, full) = (&metrics[0].1, &metrics[1].1);
     assert_eq!((metrics[0].0, metrics[1].0), (0.0, 1.0));
+    let (semi, full) = (metrics[0].1.clone(), metrics[1].1.clone());
     eprintln!(
         "semi: FE {:.3} um, mesh line {:.3}, shaft line {:.3}, k_v {:.2}; full: FE {:.3}, mesh {:.3}, shaft {:.3}, k_v {:.2}",
         semi["te_rms_um"], semi["mesh_line_um"], semi["shaft_line_um"], semi["kv_per_s"],
         full["te_rms_um"], full["mesh_line_um"], full["shaft_line_um"], full["kv_per_s"]
     );
+    (semi, full)
+}
+
+/// The shaft line is what the scale removes: the position loop closed on
+/// the carriage leaves |S_p| = w / |j w + k_v| of it (a P loop around a
+/// speed loop whose crossover, 6 to 12 Hz, is 25 to 120 times the shaft
+/// frequency, 0.1 to 0.25 Hz, so the speed loop is all but ideal there).
+/// The semi-closed loop never sees it. Within 2 % (measured 0.1 %).
+fn assert_scale_removes_the_shaft_line(semi: &Metrics, full: &Metrics, feed_mm_s: f64) {
+    let circumference_mm = std::f64::consts::PI * 2.0 * 30.0 / 19.5283f64.to_radians().cos();
+    let w = std::f64::consts::TAU * feed_mm_s / circumference_mm;
+    let s_p = w / (w * w + full["kv_per_s"].powi(2)).sqrt();
+    let ratio = full["shaft_line_um"] / semi["shaft_line_um"];
+    eprintln!("shaft line full / semi {ratio:.4}, |S_p(j w_shaft)| {s_p:.4}");
+    assert!((ratio / s_p - 1.0).abs() < 0.02, "{ratio} against {s_p}");
+}
+
+/// What the scale takes out is the power of the lines it sees and nothing
+/// else: FE_full^2 = FE_semi^2 - (a_shaft,semi^2 - a_shaft,full^2) / 2 -
+/// (a_mesh,semi^2 - a_mesh,full^2) / 2, the rest of the error unchanged.
+/// Within 1 % on FE_full (measured under 0.01 %).
+fn assert_the_drop_is_the_lines_power(semi: &Metrics, full: &Metrics) {
+    let power = |m: &Metrics, key: &str| 0.5 * m[key].powi(2);
+    let predicted = (semi["te_rms_um"].powi(2)
+        - (power(semi, "shaft_line_um") - power(full, "shaft_line_um"))
+        - (power(semi, "mesh_line_um") - power(full, "mesh_line_um")))
+    .sqrt();
+    eprintln!(
+        "FE full {:.4} um, from the semi-closed FE less the lines' power {predicted:.4} um",
+        full["te_rms_um"]
+    );
+    assert!(
+        (full["te_rms_um"] / predicted - 1.0).abs() < 0.01,
+        "{predicted}"
+    );
+}
+
+/// The issue's check on the paper drive (its speed gains, k_v 20 1/s and
+/// both feed-forwards, sampled). At 20 mm/s the mesh line (3 Hz) lies
+/// within the position loop's bandwidth (k_v / 2 pi = 3.2 Hz) and the
+/// scale takes out part of it with the shaft line: the full-closed
+/// following error is smaller by more than the semi-closed mesh line
+/// (measured 6.9 against 5.0 um). At the paper's 50 mm/s the mesh line
+/// (7.5 Hz) is beyond the position loop and near the speed loop's
+/// sensitivity peak (12 Hz, M_s 1.61), 7.8 um, and the scale can take out
+/// only the shaft line's power: the error falls by 5.1 um, less than that
+/// line, exactly as the lines' power accounts for.
+#[test]
+fn full_closed_beats_semi_closed_by_more_than_the_mesh_line() {
+    let at = |feed: u32| {
+        semi_and_full(
+            &PAPER_FEEDBACK_STUDY.replace("\"feed_mm_s\": 50", &format!("\"feed_mm_s\": {feed}")),
+        )
+    };
+    let (semi, full) = at(20);
     assert!(
         semi["te_rms_um"] - full["te_rms_um"] >= semi["mesh_line_um"],
         "semi {semi:?} full {full:?}"
     );
-    // The shaft line (0.25 Hz, far inside k_v) is what the scale removes.
-    assert!(full["shaft_line_um"] < 0.1 * semi["shaft_line_um"]);
-    for m in [semi, full] {
+    assert_the_drop_is_the_lines_power(&semi, &full);
+    assert_scale_removes_the_shaft_line(&semi, &full, 20.0);
+    let (semi, full) = at(50);
+    assert!(full["te_rms_um"] < 0.6 * semi["te_rms_um"]);
+    assert!(semi["te_rms_um"] - full["te_rms_um"] < semi["mesh_line_um"]);
+    assert_the_drop_is_the_lines_power(&semi, &full);
+    assert_scale_removes_the_shaft_line(&semi, &full, 50.0);
+}
+
+/// Each tuned (speed PI for M_s 1.4 on the sampled drive's own loop, k_v
+/// for M_s 1.4): the soft speed loop the drive-train mode allows (ki 0.35
+/// A/rad, crossover 6.3 Hz) leaves k_v near 8 1/s, and the scale takes
+/// the shaft line down to |S_p| of it. The mesh line (7.5 Hz, at the speed
+/// loop's crossover) is beyond either position loop, so the following
+/// errors differ by the shaft line's share: full-closed is smaller, by
+/// about the semi-closed mesh line (5.2 against 5.4 um), not more.
+#[test]
+fn tuned_full_closed_takes_out_the_shaft_line() {
+    let (semi, full) = semi_and_full(FEEDBACK_STUDY);
+    assert!(
+        full["te_rms_um"] < 0.5 * semi["te_rms_um"],
+        "semi {semi:?} full {full:?}"
+    );
+    assert_the_drop_is_the_lines_power(&semi, &full);
+    assert_scale_removes_the_shaft_line(&semi, &full, 50.0);
+    for m in [&semi, &full] {
         // k_v tuned on each loop's own plant; the frequency responses
         // computed because an objective asks for one.
         assert!(m["kv_per_s"] > 1.0 && m["kv_per_s"] < 1000.0, "{m:?}");

@@ -66,7 +66,8 @@ pub fn study(path: &Path) -> Result<StudySpec, CliError> {
 
 /// Read and validate a grade-comparison file.
 pub fn grade_comparison(path: &Path) -> Result<GradeComparisonSpec, CliError> {
-    let spec: GradeComparisonSpec = read_json(path, "grade comparison file")?;
+    let spec =
+        read_json::<GradeComparisonSpec>(path, "grade comparison file")?.with_stored_defaults();
     spec.validate().map_err(|source| CliError::Spec {
         path: format!("grade comparison file {}", path.display()),
         source,

@@ -365,11 +365,35 @@ pub fn tune(r: &TuneReport) -> String {
     } else {
         format!("Speed PI for M_s <= {}", r.ms_target)
     };
+    let plant = if r.plant == feedopt::tuning::PlantModel::Drive {
+        use feedopt::tuning::drive_loop::{DEFAULT_FEED_M_S, DEFAULT_FRICTION_N};
+        format!(
+            "{plant} plant (its sampled loops, linearised at {} mm/s against {} N)",
+            DEFAULT_FEED_M_S * 1e3,
+            DEFAULT_FRICTION_N
+        )
+    } else {
+        format!("{plant} plant")
+    };
     let _ = writeln!(
         s,
-        "{what} on the {plant} plant ({}), loop delay {} us, current PI {} V/A, {} V/(A s)",
-        r.source, r.delay_us, r.current_kp, r.current_ki
+        "{what} on the {plant} ({}), {} loop delay {} us, current PI {} V/A, {} V/(A s)",
+        r.source,
+        if r.plant == feedopt::tuning::PlantModel::Drive {
+            "extra"
+        } else {
+            "lumped"
+        },
+        r.delay_us,
+        r.current_kp,
+        r.current_ki
     );
+    if !r.stable {
+        let _ = writeln!(
+            s,
+            "  the closed loop is UNSTABLE: the margins below describe no working loop"
+        );
+    }
     let _ = writeln!(s, "  kp                        {:>14.6e} A per rad/s", r.kp);
     let _ = writeln!(s, "  ki                        {:>14.6e} A per rad", r.ki);
     // A quantity that does not exist for these gains reads as a word.
@@ -404,7 +428,15 @@ pub fn tune(r: &TuneReport) -> String {
     let _ = writeln!(
         s,
         "  speed-step overshoot      {:>14} % with set-point weight {}",
-        or(r.step_overshoot_pct, "unsettled", &|v| format!("{v:.2}")),
+        or(
+            r.step_overshoot_pct,
+            if r.plant == feedopt::tuning::PlantModel::Drive {
+                "not predicted"
+            } else {
+                "unsettled"
+            },
+            &|v| format!("{v:.2}")
+        ),
         r.setpoint_weight
     );
     let _ = writeln!(s, "  closed loop stable        {:>14}", r.stable);

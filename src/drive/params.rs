@@ -180,6 +180,20 @@ impl FeedDrive {
     }
 }
 
+impl DriveModel {
+    /// New controller gains on a built model (the stiffness curve and the
+    /// meshing error do not depend on them): the drive's copy and the
+    /// controller both, with the drive's limits.
+    pub fn set_gains(&mut self, gains: ControlGains) {
+        self.drive.gains = gains;
+        self.control = VectorControl::new(
+            gains,
+            self.drive.limits.current_a,
+            self.drive.limits.voltage_v,
+        );
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

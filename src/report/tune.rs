@@ -30,7 +30,9 @@ pub struct TuneReport {
     pub ms_frequency_rad_s: Option<f64>,
     /// `null` without integral action (k_i = 0: the error never integrates away).
     pub load_step_ie_rad_per_n_m: Option<f64>,
-    /// `null` when the step response does not settle within its horizon.
+    /// `null` when the step response does not settle within its horizon,
+    /// or on the `drive` plant, which predicts none (a simulation's
+    /// start-up gives it).
     pub step_overshoot_pct: Option<f64>,
     pub grid_points: usize,
     /// Why the tuner stopped: converged, iteration_limit, refinement_limit,

@@ -40,6 +40,7 @@ impl Store {
         spec: &GradeComparisonSpec,
         result: &GradeComparison,
     ) -> Result<i64, StoreError> {
+        let spec = &spec.clone().with_stored_defaults();
         let (spec_json, result_json) =
             (serde_json::to_string(spec)?, serde_json::to_string(result)?);
         with_pool!(self, pool => {
@@ -59,6 +60,7 @@ impl Store {
         &self,
         spec: &GradeComparisonSpec,
     ) -> Result<i64, StoreError> {
+        let spec = &spec.clone().with_stored_defaults();
         let spec_json = serde_json::to_string(spec)?;
         with_pool!(self, pool => {
             Ok(sqlx::query("INSERT INTO grade_comparisons (name, spec, result, created_at, status) VALUES ($1, $2, 'null', $3, 'running') RETURNING id")
@@ -86,7 +88,7 @@ impl Store {
             Ok(StoredComparison {
                 id,
                 name: row.try_get(0)?,
-                spec: serde_json::from_str(&spec)?,
+                spec: serde_json::from_str::<GradeComparisonSpec>(&spec)?.as_stored(),
                 result: serde_json::from_str(&result)?,
                 status: row.try_get(3)?,
                 error: row.try_get(4)?,

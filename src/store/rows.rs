@@ -26,7 +26,7 @@ pub struct StudyRow {
 
 impl StudyRow {
     pub fn spec(&self) -> Result<StudySpec, StoreError> {
-        Ok(serde_json::from_str(&self.spec_json)?)
+        Ok(serde_json::from_str::<StudySpec>(&self.spec_json)?.as_stored())
     }
 }
 

@@ -48,8 +48,15 @@ pub struct TuneSpec {
     /// Loop delay, 0 or 1..=100000 us.
     #[serde(default)]
     pub delay_us: f64,
-    /// The plant the tuner sees: `rigid` or `two-mass`. (Specs written
-    /// before this field said `"two_mass": true`; that is still read.)
+    /// The plant the tuner sees: `drive` (the default: each trial's own
+    /// drive linearised at its feed, with its drive-train mode and its
+    /// loops as the scenario's control runs them), `rigid` or `two-mass`
+    /// (closed forms without the drive-train mode; under sampled control
+    /// the loop delay of the sampled loops is added to `delay_us`, and a
+    /// tuned loop the drive cannot keep stable fails its trial). Specs
+    /// stored before `drive` existed keep the plant they were tuned on;
+    /// specs written before this field said `"two_mass": true`, which is
+    /// still read.
     #[serde(default)]
     pub plant: PlantModel,
     /// Set-point weight b of the proportional term, 0..=1, for the step
@@ -109,7 +116,7 @@ impl TryFrom<TuneSpecWire> for TuneSpec {
             }
             (Some(p), _) => p,
             (None, Some(flag)) => from_flag(flag),
-            (None, None) => PlantModel::Rigid,
+            (None, None) => PlantModel::Drive,
         };
         Ok(TuneSpec {
             ms: w.ms,

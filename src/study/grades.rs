@@ -91,6 +91,20 @@ pub struct GradeComparison {
 }
 
 impl GradeComparisonSpec {
+    /// The defaults of new work written into the spec before it is stored
+    /// or run ([`ScenarioSpec::with_stored_defaults`]): a comparison stored
+    /// before them keeps what it ran.
+    pub fn with_stored_defaults(mut self) -> Self {
+        self.scenario = self.scenario.with_stored_defaults();
+        self
+    }
+
+    /// A spec read back from the store ([`ScenarioSpec::as_stored`]).
+    pub fn as_stored(mut self) -> Self {
+        self.scenario = self.scenario.as_stored();
+        self
+    }
+
     /// Check the request, whichever kind it is.
     pub fn validate(&self) -> Result<(), SpecError> {
         if self.is_options() {
@@ -138,7 +152,7 @@ impl GradeComparisonSpec {
     ) -> Result<StudySpec, SpecError> {
         let spec = StudySpec {
             name: self.name.clone(),
-            scenario: self.scenario.clone().with_stored_defaults(),
+            scenario: self.scenario.clone(),
             gear,
             controller: self.controller.clone(),
             objectives: vec![Objective {

@@ -271,33 +271,64 @@ fn tune_position(
     Ok(true)
 }
 
-/// Under sampled control, the tuned speed loop on the linearised sampled
-/// drive (its drive-train mode and the loops' delays, which the tuner's
-/// plants lack): a loop it leaves unstable is a failed trial that says so.
-fn check_on_the_drive(spec: &StudySpec, p: &Params, drive: &FeedDrive) -> Result<(), String> {
-    use crate::drive::frf::{speed_loop_margins, OperatingPoint};
-    if spec.scenario.control_model() != crate::drive::servo::Control::Sampled {
-        return Ok(());
-    }
-    let feed_mm_s = p
-        .get("feed_mm_s")
+/// The steady feed a trial's loops are linearised about, mm/s: its swept
+/// feed, the scenario's fixed one, or the paper's 50 mm/s.
+fn operating_feed_mm_s(spec: &StudySpec, p: &Params) -> f64 {
+    p.get("feed_mm_s")
         .copied()
         .or(spec.scenario.fixed_feed_mm_s())
-        .unwrap_or(50.0);
-    let model = drive.model().map_err(|e| format!("accuracy grade: {e}"))?;
-    let op = OperatingPoint::at_feed(&model, feed_mm_s * 1e-3, spec.scenario.friction_n);
-    let m = speed_loop_margins(&model, &op, crate::drive::servo::Control::Sampled);
-    match (m.crossover_hz, m.phase_margin_deg) {
-        (Some(fc), Some(pm)) if pm <= 0.0 => Err(format!(
-            "the tuned speed PI (kp {:.4e}, ki {:.4e}) leaves the sampled drive's speed loop unstable: phase margin {pm:.1} deg at its {fc:.1} Hz crossover (the tuner's plant has no drive-train mode; lower ms or add delay_us)",
-            drive.gains.speed_kp, drive.gains.speed_ki
-        )),
-        _ => Ok(()),
-    }
+        .unwrap_or(50.0)
 }
 
-/// The delay the sampled loops add to the speed loop (0 under continuous
-/// control): the tuner's plant has the delays of the drive that runs it.
+/// The trial's speed loop on its own linearised drive under sampled
+/// control: the margins it stores (the closed-form plants lack the
+/// drive-train mode and the sampled blocks), and a failed trial that says
+/// why when the loop is unstable there.
+fn margins_on_the_drive(
+    spec: &StudySpec,
+    p: &Params,
+    drive: &FeedDrive,
+) -> Result<crate::tuning::Margins, String> {
+    use crate::drive::frf::OperatingPoint;
+    let model = drive.model().map_err(|e| format!("accuracy grade: {e}"))?;
+    let op = OperatingPoint::at_feed(
+        &model,
+        operating_feed_mm_s(spec, p) * 1e-3,
+        spec.scenario.friction_n,
+    );
+    let (kp, ki) = (drive.gains.speed_kp, drive.gains.speed_ki);
+    let m = crate::tuning::analyse_on_drive(&model, &op, spec.scenario.control_model(), kp, ki)
+        .map_err(|e| e.to_string())?;
+    if m.stable {
+        return Ok(m);
+    }
+    let why = if m.phase_margin_deg <= 0.0 {
+        format!(
+            "phase margin {:.1} deg at its {:.1} Hz crossover",
+            m.phase_margin_deg,
+            m.crossover_rad_s / std::f64::consts::TAU
+        )
+    } else if !m.crossover_rad_s.is_finite() {
+        "its loop gain stays above 1 up to the speed loop's Nyquist frequency".to_string()
+    } else {
+        format!(
+            "its Nyquist plot encircles -1 (M_s {:.2} at {:.1} Hz)",
+            m.ms,
+            m.ms_frequency_rad_s / std::f64::consts::TAU
+        )
+    };
+    Err(format!(
+        "the speed PI (kp {kp:.4e} A/(rad/s), ki {ki:.4e} A/rad) leaves the sampled drive's speed loop unstable: {why}{}",
+        match &spec.controller {
+            ControllerSpace::Tune { .. } =>
+                " (the tuner's closed-form plant has no drive-train mode; tune on plant \"drive\")",
+            ControllerSpace::Gains(_) => "",
+        }
+    ))
+}
+
+/// The delay the sampled loops add to a closed-form tuning plant (0 under
+/// continuous control, and for the drive's own loop, which has them).
 fn control_delay_s(spec: &StudySpec, drive: &FeedDrive) -> f64 {
     match spec.scenario.control_model() {
         crate::drive::servo::Control::Continuous => 0.0,
@@ -306,15 +337,20 @@ fn control_delay_s(spec: &StudySpec, drive: &FeedDrive) -> f64 {
 }
 
 /// Set the trial's controller: its gains, or the tuner's. Returns the
-/// tuner's margins when they are those of the rigid plant at the tuning
-/// delay with b = 1 (the margins the trial reports).
+/// speed loop's margins when they are known here: the tuner's on the
+/// drive's own loop, those of the drive under sampled control (where a
+/// loop it cannot keep stable fails the trial), or the tuner's on the
+/// rigid plant at the tuning delay with b = 1 (the margins a continuous
+/// trial reports).
 pub(crate) fn apply_controller(
     spec: &StudySpec,
     p: &Params,
     drive: &mut FeedDrive,
     budget: &Budget,
 ) -> Result<Option<crate::tuning::Margins>, String> {
+    use crate::drive::servo::Control;
     apply_servo(spec, p, drive)?;
+    let control = spec.scenario.control_model();
     let get = |name: &str| param(p, name);
     match &spec.controller {
         ControllerSpace::Gains(_) => {
@@ -322,22 +358,41 @@ pub(crate) fn apply_controller(
             drive.gains.speed_ki = get("speed_ki")?;
             drive.gains.current_kp = get("current_kp")?;
             drive.gains.current_ki = get("current_ki")?;
-            Ok(None)
+            match control {
+                Control::Sampled => margins_on_the_drive(spec, p, drive).map(Some),
+                Control::Continuous => Ok(None),
+            }
         }
         ControllerSpace::Tune { tune: t, .. } => {
             let mut target = t.target().map_err(|e| format!("tuning target: {e}"))?;
-            target.delay_s += control_delay_s(spec, drive);
-            let tuned =
-                tune_within(drive, &target, budget).map_err(|e| format!("tuning failed: {e}"))?;
+            let on_drive = target.plant == PlantModel::Drive;
+            let tuned = if on_drive {
+                use crate::drive::frf::OperatingPoint;
+                let model = drive.model().map_err(|e| format!("accuracy grade: {e}"))?;
+                let op = OperatingPoint::at_feed(
+                    &model,
+                    operating_feed_mm_s(spec, p) * 1e-3,
+                    spec.scenario.friction_n,
+                );
+                crate::tuning::tune_drive_within(&model, &op, control, &target, budget)
+            } else {
+                target.delay_s += control_delay_s(spec, drive);
+                tune_within(drive, &target, budget)
+            }
+            .map_err(|e| format!("tuning failed: {e}"))?;
             drive.gains.speed_kp = tuned.kp;
             drive.gains.speed_ki = tuned.ki;
             drive.gains.current_kp = tuned.current_kp;
             drive.gains.current_ki = tuned.current_ki;
-            check_on_the_drive(spec, p, drive)?;
-            Ok(
-                (target.plant == PlantModel::Rigid && target.setpoint_weight == 1.0)
-                    .then_some(tuned.margins),
-            )
+            if on_drive {
+                return Ok(Some(tuned.margins));
+            }
+            match control {
+                Control::Sampled => margins_on_the_drive(spec, p, drive).map(Some),
+                Control::Continuous => Ok((target.plant == PlantModel::Rigid
+                    && target.setpoint_weight == 1.0)
+                    .then_some(tuned.margins)),
+            }
         }
     }
 }

@@ -65,9 +65,10 @@ pub struct ScenarioSpec {
     #[serde(default)]
     pub dead_time_v: Option<f64>,
     /// The controller model: `sampled` (the drive's digital loops at their
-    /// rates, with computation delay and quantised sensors) or
-    /// `continuous` (the paper's ideal cascade, the default; a stored study
-    /// records which it ran).
+    /// rates, with computation delay and quantised sensors; the default of
+    /// new studies, sweeps and comparisons) or `continuous` (the paper's
+    /// ideal cascade). A stored study records which it ran; one stored
+    /// before this field existed ran, and reads as, continuous.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub control: Option<Control>,
     /// Close the position loop on the feed (the carriage follows a
@@ -109,19 +110,26 @@ pub fn revolution_s(circumference_m: f64, feed_mm_s: f64) -> f64 {
 }
 
 impl ScenarioSpec {
-    /// The controller model a run of this scenario uses (see `control`).
+    /// The controller model a run of this scenario uses (see `control`):
+    /// sampled unless it says otherwise.
     pub fn control_model(&self) -> Control {
-        self.control.unwrap_or(Control::Continuous)
+        self.control.unwrap_or(Control::Sampled)
     }
 
-    /// Fill in the default of stored work (studies, sweeps, comparisons),
-    /// so that a later default never changes what stored work runs. Today
-    /// that is continuous control: sampled control is chosen per study
-    /// (`"control": "sampled"`) until the tuner shapes the sampled drive's
-    /// own speed loop (its rigid and two-mass plants miss the drive-train
-    /// mode that the sampled loops' delay can destabilise; such a trial
-    /// fails with the margins that say so).
+    /// Fill in the defaults of new work (studies, sweeps, comparisons)
+    /// before it is stored, so that a later default never changes what
+    /// stored work runs: sampled control, the drive as it runs (its tuner
+    /// tunes on the sampled drive's own speed loop, `tune.plant` `drive`).
     pub fn with_stored_defaults(mut self) -> Self {
+        self.control.get_or_insert(Control::Sampled);
+        self
+    }
+
+    /// A scenario read back from the store: new work is stored with its
+    /// control spelled out ([`Self::with_stored_defaults`]), so one without
+    /// it was stored before the field existed and ran, as it reruns, the
+    /// continuous model.
+    pub fn as_stored(mut self) -> Self {
         self.control.get_or_insert(Control::Continuous);
         self
     }

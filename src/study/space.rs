@@ -300,6 +300,12 @@ impl StudySpec {
         self
     }
 
+    /// A spec read back from the store ([`ScenarioSpec::as_stored`]).
+    pub fn as_stored(mut self) -> Self {
+        self.scenario = self.scenario.as_stored();
+        self
+    }
+
     /// Validate everything before anything runs.
     pub fn validate(&self) -> Result<(), SpecError> {
         if self.name.trim().is_empty() || self.name.chars().count() > NAME_MAX_CHARS {

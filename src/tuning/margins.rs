@@ -47,18 +47,86 @@ pub(super) fn log_grid(lo: f64, hi: f64, per_decade: usize) -> Vec<f64> {
 }
 
 /// |S(j w)| for gains (kp, ki).
-pub(super) fn sensitivity(plant: &SpeedPlant, kp: f64, ki: f64, w: f64) -> f64 {
-    Point::of(plant, w).sensitivity(kp, ki)
+pub(super) fn sensitivity(plant: &impl SpeedLoop, kp: f64, ki: f64, w: f64) -> f64 {
+    plant.point(w).sensitivity(kp, ki)
 }
 
-/// A frequency of the tuner's grid and the plant's response there, which
+/// A speed loop the tuner shapes and [`analyse_loop`] measures:
+/// L(j w) = g(w) (k_p + k_i h(w)), affine in the gains, on a frequency
+/// range, with a test of the closed loop's stability. [`SpeedPlant`] is
+/// the closed-form rigid or two-mass plant; [`super::drive_loop::DriveLoop`]
+/// the linearised drive itself.
+pub trait SpeedLoop {
+    /// The loop's response at w, rad/s.
+    fn point(&self, w: f64) -> Point;
+    /// The grids' range, rad/s.
+    fn range_rad_s(&self) -> (f64, f64);
+    /// The tuner's working grid.
+    fn grid(&self) -> Vec<Point> {
+        let (lo, hi) = self.range_rad_s();
+        Point::all(self, &log_grid(lo, hi, POINTS_PER_DECADE))
+    }
+    /// The scan of the margins and of the tuner's start: four times denser.
+    fn scan(&self) -> Vec<Point> {
+        let (lo, hi) = self.range_rad_s();
+        Point::all(self, &log_grid(lo, hi, POINTS_PER_DECADE * 4))
+    }
+    /// The closed loop with the PI (kp, ki), ki > 0, is stable.
+    fn stable(&self, kp: f64, ki: f64) -> bool;
+    /// The closed loop with the P controller kp is stable (the speed
+    /// integrator aside).
+    fn proportional_stable(&self, kp: f64) -> bool;
+    /// K_t, N m/A (the load-step figure of merit).
+    fn torque_constant_n_m_per_a(&self) -> f64;
+    /// The current PI the loop was built with, (V/A, V/(A s)).
+    fn current_gains(&self) -> (f64, f64);
+    /// Overshoot of a speed step, percent (NaN where not predicted).
+    fn step_overshoot_pct(&self, kp: f64, ki: f64, setpoint_weight: f64, crossover: f64) -> f64;
+}
+
+impl SpeedLoop for SpeedPlant {
+    fn point(&self, w: f64) -> Point {
+        Point::of(self, w)
+    }
+    fn range_rad_s(&self) -> (f64, f64) {
+        frequency_range(self)
+    }
+    fn stable(&self, kp: f64, ki: f64) -> bool {
+        closed_loop_stable(self, kp, ki)
+    }
+    fn proportional_stable(&self, kp: f64) -> bool {
+        // With k_i = 0 the speed integrator is a decoupled zero eigenvalue;
+        // the loop is stable when every other eigenvalue lies in the left
+        // half plane.
+        let (a, _, _) = closed_loop(self, kp, 0.0, 1.0);
+        let n = a.nrows() - 1;
+        // Eigenvalues that cannot be found count as unstable.
+        eigenvalues(&a.view((0, 0), (n, n)).into_owned())
+            .is_some_and(|l| l.iter().all(|l| l.re < 0.0))
+    }
+    fn torque_constant_n_m_per_a(&self) -> f64 {
+        self.torque_constant_n_m_per_a
+    }
+    fn current_gains(&self) -> (f64, f64) {
+        (self.current_kp, self.current_ki)
+    }
+    fn step_overshoot_pct(&self, kp: f64, ki: f64, b: f64, crossover: f64) -> f64 {
+        step_overshoot(self, kp, ki, b, crossover)
+    }
+}
+
+/// A frequency of the tuner's grid and the loop's response there, which
 /// no gain changes: computed once per point, not at every look at |S|
 /// (the tuner reads each point's |S| about 40 times; the same numbers to
 /// the bit).
 #[derive(Debug, Clone, Copy)]
-pub(super) struct Point {
-    pub(super) w: f64,
-    pub(super) g: Complex<f64>,
+pub struct Point {
+    pub w: f64,
+    /// The loop at unit k_p.
+    pub g: Complex<f64>,
+    /// The PI's integral part per unit k_i; `None` for the continuous
+    /// 1 / (j w), kept in closed form.
+    pub h: Option<Complex<f64>>,
 }
 
 impl Point {
@@ -66,11 +134,12 @@ impl Point {
         Point {
             w,
             g: plant.response(w),
+            h: None,
         }
     }
 
-    pub(super) fn all(plant: &SpeedPlant, ws: &[f64]) -> Vec<Point> {
-        ws.iter().map(|&w| Point::of(plant, w)).collect()
+    pub(super) fn all(plant: &(impl SpeedLoop + ?Sized), ws: &[f64]) -> Vec<Point> {
+        ws.iter().map(|&w| plant.point(w)).collect()
     }
 
     /// |S(j w)| for gains (kp, ki).
@@ -78,9 +147,17 @@ impl Point {
         1.0 / (Complex::new(1.0, 0.0) + self.loop_gain(kp, ki)).norm()
     }
 
-    /// L(j w) = G(j w) (kp + ki / (j w)).
-    fn loop_gain(&self, kp: f64, ki: f64) -> Complex<f64> {
-        self.g * Complex::new(kp, -ki / self.w)
+    /// The PI at w per unit k_i: h, or -j / w.
+    pub fn integral(&self) -> Complex<f64> {
+        self.h.unwrap_or(Complex::new(0.0, -1.0 / self.w))
+    }
+
+    /// L(j w) = g (kp + ki h), h = 1 / (j w) in closed form when continuous.
+    pub fn loop_gain(&self, kp: f64, ki: f64) -> Complex<f64> {
+        match self.h {
+            None => self.g * Complex::new(kp, -ki / self.w),
+            Some(h) => self.g * (Complex::new(kp, 0.0) + h * ki),
+        }
     }
 }
 
@@ -159,10 +236,14 @@ pub(super) fn closed_loop_stable(plant: &SpeedPlant, kp: f64, ki: f64) -> bool {
 /// is then refined by golden section (so M_s is the true peak, not a grid
 /// value), and every gain and phase crossover by bisection.
 pub fn analyse(plant: &SpeedPlant, kp: f64, ki: f64, setpoint_weight: f64) -> Margins {
-    let (lo, hi) = frequency_range(plant);
-    let scan = log_grid(lo, hi, POINTS_PER_DECADE * 4);
-    let loop_at = |w: f64| Point::of(plant, w).loop_gain(kp, ki);
-    let points = Point::all(plant, &scan);
+    analyse_loop(plant, kp, ki, setpoint_weight)
+}
+
+/// [`analyse`] of any [`SpeedLoop`].
+pub fn analyse_loop(plant: &impl SpeedLoop, kp: f64, ki: f64, setpoint_weight: f64) -> Margins {
+    let points = plant.scan();
+    let scan: Vec<f64> = points.iter().map(|p| p.w).collect();
+    let loop_at = |w: f64| plant.point(w).loop_gain(kp, ki);
     let ls: Vec<Complex<f64>> = points.iter().map(|p| p.loop_gain(kp, ki)).collect();
     let sv: Vec<f64> = points.iter().map(|p| p.sensitivity(kp, ki)).collect();
     let (mut ms, mut ms_w) = (sv[0], scan[0]);
@@ -196,16 +277,16 @@ pub fn analyse(plant: &SpeedPlant, kp: f64, ki: f64, setpoint_weight: f64) -> Ma
             }
         }
     }
-    let stable = closed_loop_stable(plant, kp, ki);
+    let stable = plant.stable(kp, ki);
     Margins {
         ms,
         ms_frequency_rad_s: ms_w,
         phase_margin_deg: pm,
         gain_margin_db: gm,
         crossover_rad_s: crossover.unwrap_or(f64::NAN),
-        load_step_ie_rad_per_n_m: 1.0 / (plant.torque_constant_n_m_per_a * ki),
+        load_step_ie_rad_per_n_m: 1.0 / (plant.torque_constant_n_m_per_a() * ki),
         step_overshoot_pct: match (stable, crossover) {
-            (true, Some(wc)) => step_overshoot(plant, kp, ki, setpoint_weight, wc),
+            (true, Some(wc)) => plant.step_overshoot_pct(kp, ki, setpoint_weight, wc),
             _ => f64::NAN,
         },
         stable,

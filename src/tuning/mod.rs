@@ -5,12 +5,14 @@
 //! current PIs are set by pole-zero cancellation
 //! ([`crate::motor::control::current_pi_by_cancellation`]).
 
+pub mod drive_loop;
 pub mod margins;
 pub mod pi;
 pub mod position;
 pub mod response;
 
-pub use margins::{analyse, Margins};
+pub use drive_loop::{analyse_on_drive, tune_drive_within, DriveLoop};
+pub use margins::{analyse, analyse_loop, Margins, SpeedLoop};
 pub use pi::{tune, tune_plant, tune_within, TuneError, TuneStop, TuneTarget, TunedGains};
 
 /// The ranges of the tuner's inputs (see [`crate::range`]). Gains are the

@@ -18,15 +18,13 @@
 //! dT / (K_t k_i) (the speed integrator must supply dT / K_t of current),
 //! which is why k_i is the figure of merit.
 
-use super::margins::{
-    analyse, closed_loop, closed_loop_stable, frequency_range, golden_max, log_grid, sensitivity,
-    Margins, Point, POINTS_PER_DECADE,
-};
+use super::margins::{analyse, analyse_loop, golden_max, sensitivity, Margins, Point, SpeedLoop};
 use super::response::{PlantModel, SpeedPlant};
 use crate::budget::Budget;
-use crate::drive::FeedDrive;
+use crate::drive::frf::OperatingPoint;
+use crate::drive::servo::Control;
+use crate::drive::{DriveModel, FeedDrive};
 use crate::motor::control::current_pi_by_cancellation;
-use crate::numeric::eigenvalues;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 use nalgebra::Complex;
@@ -176,7 +174,23 @@ pub fn tune_within(
     target: &TuneTarget,
     budget: &Budget,
 ) -> Result<TunedGains, TuneError> {
+    if target.plant == PlantModel::Drive {
+        let (model, op) = default_point(drive)?;
+        return super::drive_loop::tune_drive_within(&model, &op, Control::Sampled, target, budget);
+    }
     tune_plant_within(&plant_for(drive, target)?, target, budget)
+}
+
+/// The drive's model and the steady feed [`PlantModel::Drive`] is
+/// linearised about when no study gives one.
+fn default_point(drive: &FeedDrive) -> Result<(DriveModel, OperatingPoint), TuneError> {
+    use super::drive_loop::{DEFAULT_FEED_M_S, DEFAULT_FRICTION_N};
+    let model = drive.model().map_err(|e| TuneError::Invalid {
+        field: "grade",
+        detail: e.to_string(),
+    })?;
+    let op = OperatingPoint::at_feed(&model, DEFAULT_FEED_M_S, DEFAULT_FRICTION_N);
+    Ok((model, op))
 }
 
 /// The plant a target asks for: its delay and set-point weight checked, the
@@ -209,6 +223,27 @@ pub fn analyse_gains(
             detail: e.to_string(),
         })?;
     }
+    if target.plant == PlantModel::Drive {
+        target.validate()?;
+        let (model, op) = default_point(drive)?;
+        let model = super::drive_loop::with_target_current(&model, target);
+        let plant =
+            super::drive_loop::DriveLoop::new(&model, &op, Control::Sampled, target.delay_s)?;
+        let margins = analyse_loop(&plant, kp, ki, target.setpoint_weight);
+        let (current_kp, current_ki) = plant.current_gains();
+        return Ok(TunedGains {
+            kp,
+            ki,
+            margins,
+            current_kp,
+            current_ki,
+            iterations: 0,
+            qp_solves: 0,
+            ki_history: Vec::new(),
+            grid_points: 0,
+            stopped: TuneStop::GivenGains,
+        });
+    }
     let plant = plant_for(drive, target)?;
     let margins = analyse(&plant, kp, ki, target.setpoint_weight);
     Ok(TunedGains {
@@ -230,27 +265,26 @@ pub fn tune_plant(plant: &SpeedPlant, target: &TuneTarget) -> Result<TunedGains,
     tune_plant_within(plant, target, &Budget::unlimited())
 }
 
-fn tune_plant_within(
-    plant: &SpeedPlant,
+pub(super) fn tune_plant_within(
+    plant: &impl SpeedLoop,
     target: &TuneTarget,
     budget: &Budget,
 ) -> Result<TunedGains, TuneError> {
     target.validate()?;
-    let (lo, hi) = frequency_range(plant);
-    let mut grid = Point::all(plant, &log_grid(lo, hi, POINTS_PER_DECADE));
+    let mut grid = plant.grid();
     // Scales: unit kp gives |L| = 1 near 100 rad/s on the rigid plant.
-    let kp_scale = 1.0 / plant.response_no_delay(100.0).norm();
+    let kp_scale = 1.0 / plant.point(100.0).g.norm();
     let ki_scale = 100.0 * kp_scale;
 
     // A low, stable start: pure P small enough that |S| <= M_s everywhere.
     let mut kp0 = 0.05 * kp_scale;
-    let dense_check = Point::all(plant, &log_grid(lo, hi, POINTS_PER_DECADE * 4));
+    let dense_check = plant.scan();
     let mut found = false;
     for _ in 0..60 {
         if dense_check
             .iter()
             .all(|p| p.sensitivity(kp0, 0.0) <= target.ms)
-            && proportional_loop_stable(plant, kp0)
+            && plant.proportional_stable(kp0)
         {
             found = true;
             break;
@@ -300,7 +334,7 @@ fn tune_plant_within(
                     // approximation of the full one: a long step could land in
                     // another, unstable, component of {|S| <= M_s}. Keep it only
                     // if the loop is still stable, else take the full step.
-                    if closed_loop_stable(plant, kp1, ki1) || active.len() == grid.len() {
+                    if plant.stable(kp1, ki1) || active.len() == grid.len() {
                         break next;
                     }
                     active = grid.clone();
@@ -332,7 +366,7 @@ fn tune_plant_within(
             };
             break;
         }
-        grid.extend(added.into_iter().map(|w| Point::of(plant, w)));
+        grid.extend(added.into_iter().map(|w| plant.point(w)));
         grid.sort_by(|a, b| a.w.total_cmp(&b.w));
         grid.dedup_by(|a, b| a.w == b.w);
     }
@@ -343,7 +377,7 @@ fn tune_plant_within(
             detail: "the integral gain stayed at zero".into(),
         });
     }
-    let margins = analyse(plant, kp, ki, target.setpoint_weight);
+    let margins = analyse_loop(plant, kp, ki, target.setpoint_weight);
     if !margins.stable {
         return Err(TuneError::Unstable(format!("kp {kp:.6e}, ki {ki:.6e}")));
     }
@@ -351,8 +385,8 @@ fn tune_plant_within(
         kp,
         ki,
         margins,
-        current_kp: plant.current_kp,
-        current_ki: plant.current_ki,
+        current_kp: plant.current_gains().0,
+        current_ki: plant.current_gains().1,
         iterations,
         qp_solves,
         ki_history: history,
@@ -375,10 +409,11 @@ fn qp_step(
     let mut col0 = Vec::with_capacity(m);
     let mut col1 = Vec::with_capacity(m);
     let mut b = Vec::with_capacity(m);
-    for &Point { w, g } in grid {
+    for p in grid {
+        let g = p.g;
         let a_kp = g * kp_scale;
-        let a_ki = g * Complex::new(0.0, -1.0 / w) * ki_scale;
-        let z0 = Complex::new(1.0, 0.0) + g * Complex::new(kp0, -ki0 / w);
+        let a_ki = g * p.integral() * ki_scale;
+        let z0 = Complex::new(1.0, 0.0) + p.loop_gain(kp0, ki0);
         let n0 = z0.norm();
         // Re(conj(z0) (1 + a_kp y0 + a_ki y1)) / |z0| >= 1/ms
         let c0 = (z0.conj() * a_kp).re / n0;
@@ -430,7 +465,7 @@ fn qp_step(
 
 /// Frequencies of the local maxima of |S| between grid points that exceed
 /// the bound by more than PEAK_TOLERANCE, by golden-section search.
-fn peak_frequencies(plant: &SpeedPlant, kp: f64, ki: f64, grid: &[Point], ms: f64) -> Vec<f64> {
+fn peak_frequencies(plant: &impl SpeedLoop, kp: f64, ki: f64, grid: &[Point], ms: f64) -> Vec<f64> {
     let s: Vec<f64> = grid.iter().map(|p| p.sensitivity(kp, ki)).collect();
     let mut out = Vec::new();
     for i in 1..grid.len() - 1 {
@@ -448,19 +483,11 @@ fn peak_frequencies(plant: &SpeedPlant, kp: f64, ki: f64, grid: &[Point], ms: f6
     out
 }
 
-/// With k_i = 0 the speed integrator is a decoupled zero eigenvalue; the
-/// loop is stable when every other eigenvalue lies in the left half plane.
-fn proportional_loop_stable(plant: &SpeedPlant, kp: f64) -> bool {
-    let (a, _, _) = closed_loop(plant, kp, 0.0, 1.0);
-    let n = a.nrows() - 1;
-    // Eigenvalues that cannot be found count as unstable.
-    eigenvalues(&a.view((0, 0), (n, n)).into_owned()).is_some_and(|l| l.iter().all(|l| l.re < 0.0))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::drive::FeedDrive;
+    use crate::tuning::margins::{frequency_range, log_grid};
 
     /// A trial stores the tuner's own margins when the tuning plant is the
     /// rigid one with b = 1 instead of scanning again: they are the scan of

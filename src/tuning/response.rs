@@ -26,16 +26,24 @@ pub enum PlantModel {
     Rigid,
     /// Motor and load through the reducer's torsion (motor side).
     TwoMass,
+    /// The drive itself, linearised about a steady feed: its drive-train
+    /// mode and closed current loop, with the sampled loops' delays, holds
+    /// and filter as its digital servo runs them
+    /// ([`super::drive_loop::DriveLoop`]; a study tunes each trial at its
+    /// own feed and control, `feedopt tune` and the REST tuner at
+    /// [`super::drive_loop::DEFAULT_FEED_M_S`] under sampled control).
+    Drive,
 }
 
 impl PlantModel {
     /// The one spelling of each model, in JSON, on the command line and in messages.
-    pub const NAMES: [&'static str; 2] = ["rigid", "two-mass"];
+    pub const NAMES: [&'static str; 3] = ["rigid", "two-mass", "drive"];
 
     pub fn as_str(self) -> &'static str {
         match self {
             PlantModel::Rigid => "rigid",
             PlantModel::TwoMass => "two-mass",
+            PlantModel::Drive => "drive",
         }
     }
 }
@@ -52,6 +60,7 @@ impl std::str::FromStr for PlantModel {
         match s {
             "rigid" => Ok(PlantModel::Rigid),
             "two-mass" => Ok(PlantModel::TwoMass),
+            "drive" => Ok(PlantModel::Drive),
             other => Err(format!(
                 "unknown plant '{}' (one of: {})",
                 other.chars().take(40).collect::<String>(),
@@ -110,7 +119,9 @@ impl SpeedPlant {
     /// Mechanical admittance omega_m / T at s.
     fn admittance(&self, s: Complex<f64>) -> Complex<f64> {
         match self.model {
-            PlantModel::Rigid => (s * self.total_inertia_kg_m2()).inv(),
+            // A closed-form plant is rigid or two-mass; the tuner's entry
+            // points send `Drive` to the drive's own loop, never here.
+            PlantModel::Rigid | PlantModel::Drive => (s * self.total_inertia_kg_m2()).inv(),
             PlantModel::TwoMass => {
                 let z = Complex::new(self.reducer_damping_n_m_s_per_rad, 0.0)
                     + s.inv() * self.reducer_stiffness_n_m_per_rad;
@@ -150,7 +161,7 @@ impl SpeedPlant {
         );
         let (kt, ke) = (self.torque_constant_n_m_per_a, self.back_emf_v_s_per_rad);
         let n = match self.model {
-            PlantModel::Rigid => 3,
+            PlantModel::Rigid | PlantModel::Drive => 3,
             PlantModel::TwoMass => 5,
         };
         let mut a = DMatrix::zeros(n, n);
@@ -165,7 +176,7 @@ impl SpeedPlant {
         b[(1, 0)] = 1.0;
         c[(0, 2)] = 1.0;
         match self.model {
-            PlantModel::Rigid => {
+            PlantModel::Rigid | PlantModel::Drive => {
                 a[(2, 0)] = kt / self.total_inertia_kg_m2();
             }
             PlantModel::TwoMass => {

@@ -87,7 +87,9 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
                 revolutions: args.revolutions,
                 mesh_error: !args.no_mesh_error,
                 dead_time_v: args.dead_time_v,
-                control: args.control,
+                // The paper's scenario keeps the paper's continuous
+                // model unless --control sampled asks.
+                control: Some(args.control.unwrap_or(Control::Continuous)),
                 ..ScenarioSpec::default()
             };
             spec.validate().map_err(|e| {

@@ -428,6 +428,55 @@ impl PositionLoopPlant {
     }
 }
 
+/// The speed loop per unit PI, broken at the q-current command with the
+/// current loop closed and the position loop open: L_s = g (k_p + k_i h),
+/// g the loop at k_p = 1, k_i = 0 and h the PI's integral part per k_i,
+/// T_s / (1 - z_s^-1) sampled (backward Euler) or 1 / (j w) continuous.
+/// What the speed tuner shapes when it tunes on the drive itself (its
+/// drive-train mode, its current loop, and the sampled loops' delays,
+/// filter and holds as the drive runs them).
+pub struct SpeedLoopPlant {
+    lin: Linearised,
+}
+
+impl SpeedLoopPlant {
+    pub fn new(model: &DriveModel, op: &OperatingPoint, control: Control) -> Self {
+        let mut unit = model.clone();
+        unit.control.speed.kp = 1.0;
+        unit.control.speed.ki = 0.0;
+        Self {
+            lin: Linearised::new(&unit, op, control, Feedback::SemiClosed),
+        }
+    }
+
+    /// g(j w): the loop at unit proportional gain, w in rad/s.
+    pub fn unit_loop(&self, w: f64) -> Complex<f64> {
+        self.lin.loop_gain(w, Loop::Speed)
+    }
+
+    /// h(w), the integral part per unit k_i: None for the continuous
+    /// 1 / (j w) (the tuner keeps that in closed form).
+    pub fn integral(&self, w: f64) -> Option<Complex<f64>> {
+        match self.lin.controller.control {
+            Control::Continuous => None,
+            Control::Sampled => {
+                let ts = self.lin.controller.speed_period_s;
+                Some(Cx::new(ts, 0.0) / one_minus_delay(w * ts))
+            }
+        }
+    }
+
+    /// The speed loop's Nyquist frequency, rad/s (the top of its scans).
+    pub fn nyquist_rad_s(&self) -> f64 {
+        TAU * self.lin.controller.nyquist_hz(Loop::Speed)
+    }
+
+    /// The current loop's (its stability is the speed loop's premise).
+    pub fn current_loop_margins(&self) -> LoopMargins {
+        loop_margins(&self.lin, Loop::Current)
+    }
+}
+
 fn loop_margins(lin: &Linearised, lp: Loop) -> LoopMargins {
     let grid = log_frequencies(
         MARGIN_FROM_HZ,

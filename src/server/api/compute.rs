@@ -104,7 +104,12 @@ impl SimulationRequest {
             friction_n: self.friction_n,
             mesh_error: self.mesh_error,
             dead_time_v: self.dead_time_v,
-            control: self.control,
+            // The paper's scenario keeps the paper's continuous model
+            // unless the request asks for the sampled one.
+            control: Some(
+                self.control
+                    .unwrap_or(crate::drive::servo::Control::Continuous),
+            ),
             position_loop: false,
         };
         spec.validate()?;
@@ -276,6 +281,7 @@ pub(super) async fn grade_comparison(
     State(state): State<AppState>,
     ApiJson(spec): ApiJson<GradeComparisonSpec>,
 ) -> ApiResult<Response> {
+    let spec = spec.with_stored_defaults();
     if spec.is_options() {
         crate::study::manufacturing::check(&spec)?;
         let id = state.store.create_options_comparison(&spec).await?;

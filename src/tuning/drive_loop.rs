@@ -1,0 +1,228 @@
+//! The speed tuner's plant when it tunes on the drive itself
+//! ([`super::PlantModel::Drive`]): the speed loop of the linearised drive
+//! ([`crate::drive::frf::SpeedLoopPlant`]) with its drive-train mode, its
+//! closed current loop and, under sampled control, the loops' delays,
+//! holds, speed filter and backward-Euler PI, as the trial will run them.
+//! The rigid and two-mass plants lack the mode: gains tuned on them at
+//! M_s 1.4 cross the paper drive's 506 Hz resonance peak with the sampled
+//! loops' phase lag and leave it unstable.
+//!
+//! There is no state space to take eigenvalues of (the sampled blocks are
+//! not rational in s), so stability is judged by the Nyquist criterion on
+//! a dense scan. The open loop with the current loop closed has no
+//! unstable pole (the current loop's own stability is checked first), so
+//! the closed loop is stable exactly when 1 + L(j w) makes no net turn
+//! about 0: its phase, followed from the lowest frequency (where the
+//! integrators put L at -90 or -180 deg) to the speed loop's Nyquist
+//! frequency (where |L| < 1 and 1 + L is near 1), must end where it began
+//! its last half turn, |arg_unwrapped - arg| < pi. An encirclement of -1
+//! adds 2 pi.
+
+use super::margins::{log_grid, Point, SpeedLoop, POINTS_PER_DECADE};
+use super::pi::{tune_plant_within, TuneError, TuneTarget, TunedGains};
+use crate::budget::Budget;
+use crate::drive::frf::{OperatingPoint, SpeedLoopPlant};
+use crate::drive::servo::Control;
+use crate::drive::DriveModel;
+use crate::motor::control::current_pi_by_cancellation;
+use nalgebra::Complex;
+use std::f64::consts::PI;
+
+/// The steady feed, m/s, and the Coulomb friction, N, that `feedopt tune`
+/// and the REST tuner linearise the drive about (the paper's 50 mm/s
+/// against 313.6 N, MODEL.md section 7).
+pub const DEFAULT_FEED_M_S: f64 = 0.05;
+pub const DEFAULT_FRICTION_N: f64 = 313.6;
+
+/// The lowest frequency of every grid, rad/s (that of the closed-form
+/// plants).
+const FROM_RAD_S: f64 = 0.1;
+/// The stability scan: four times the tuner's grid, 240 points a decade
+/// (1 % apart), so that 1 + L turns by well under half a turn between
+/// points even through the drive-train mode, whose phase swings by 180 deg
+/// over about 2 zeta = 10 % of its frequency.
+const SCAN_PER_DECADE: usize = POINTS_PER_DECADE * 4;
+
+/// Refinement of the scan: at most this turn of g and this change of
+/// ln |g| between neighbours, by at most this many halvings (1/16 of the
+/// even spacing, 0.06 %).
+const TURN_PER_POINT_RAD: f64 = 0.05;
+const GAIN_STEP: f64 = 0.05;
+const REFINE_LEVELS: usize = 4;
+
+/// The drive's speed loop, per unit gains, with an extra loop delay.
+pub struct DriveLoop {
+    plant: SpeedLoopPlant,
+    delay_s: f64,
+    range: (f64, f64),
+    scan: Vec<Point>,
+    torque_constant_n_m_per_a: f64,
+    current: (f64, f64),
+}
+
+impl DriveLoop {
+    /// The speed loop of `model` about `op` under `control`, with
+    /// `delay_s` more delay than the drive's own. An unstable current loop
+    /// is an error: no speed PI can be tuned around it.
+    pub fn new(
+        model: &DriveModel,
+        op: &OperatingPoint,
+        control: Control,
+        delay_s: f64,
+    ) -> Result<Self, TuneError> {
+        let plant = SpeedLoopPlant::new(model, op, control);
+        let current = plant.current_loop_margins();
+        if let (Some(fc), Some(pm)) = (current.crossover_hz, current.phase_margin_deg) {
+            if pm <= 0.0 {
+                return Err(TuneError::Unstable(format!(
+                    "the drive's current loop (kp {:.4e} V/A, ki {:.4e} V/(A s)) has a phase margin of {pm:.1} deg at {fc:.1} Hz; no speed PI can be tuned around it",
+                    model.control.current_q.kp, model.control.current_q.ki
+                )));
+            }
+        }
+        let range = (FROM_RAD_S, plant.nyquist_rad_s());
+        let mut this = Self {
+            plant,
+            delay_s,
+            range,
+            scan: Vec::new(),
+            torque_constant_n_m_per_a: model.drive.motor.torque_constant_n_m_per_a(),
+            current: (model.control.current_q.kp, model.control.current_q.ki),
+        };
+        let coarse: Vec<Point> = log_grid(range.0, range.1, SCAN_PER_DECADE)
+            .into_iter()
+            .map(|w| this.point(w))
+            .collect();
+        this.scan = this.refined(coarse);
+        Ok(this)
+    }
+
+    /// The scan with points halving every interval over which the loop's
+    /// phase turns by more than [`TURN_PER_POINT_RAD`] or its gain changes by
+    /// more than [`GAIN_STEP`] (the drive-train mode and its antiresonance,
+    /// whose |S| peak the even grid would miss by percents), up to
+    /// [`REFINE_LEVELS`] halvings.
+    fn refined(&self, coarse: Vec<Point>) -> Vec<Point> {
+        let mut scan = coarse;
+        for _ in 0..REFINE_LEVELS {
+            let mut next = Vec::with_capacity(scan.len() * 2);
+            let mut added = false;
+            for pair in scan.windows(2) {
+                let (a, b) = (pair[0], pair[1]);
+                next.push(a);
+                let ratio = b.g / a.g;
+                if ratio.arg().abs() > TURN_PER_POINT_RAD || ratio.norm().ln().abs() > GAIN_STEP {
+                    next.push(self.point((a.w * b.w).sqrt()));
+                    added = true;
+                }
+            }
+            next.extend(scan.last().copied());
+            scan = next;
+            if !added {
+                break;
+            }
+        }
+        scan
+    }
+
+    /// The Nyquist criterion on the scan (module docs).
+    fn nyquist_stable(&self, kp: f64, ki: f64) -> bool {
+        let one = Complex::new(1.0, 0.0);
+        let (Some(first), Some(last)) = (self.scan.first(), self.scan.last()) else {
+            return false;
+        };
+        // Still gain at the Nyquist frequency: the scan cannot judge it.
+        if !(last.loop_gain(kp, ki).norm() < 1.0) {
+            return false;
+        }
+        let mut prev = one + first.loop_gain(kp, ki);
+        let start = prev.arg();
+        let mut turned = 0.0;
+        for p in &self.scan[1..] {
+            let next = one + p.loop_gain(kp, ki);
+            turned += (next / prev).arg();
+            prev = next;
+        }
+        (start + turned - prev.arg()).abs() < PI
+    }
+}
+
+impl SpeedLoop for DriveLoop {
+    fn point(&self, w: f64) -> Point {
+        Point {
+            w,
+            g: self.plant.unit_loop(w) * Complex::from_polar(1.0, -w * self.delay_s),
+            h: self.plant.integral(w),
+        }
+    }
+    fn range_rad_s(&self) -> (f64, f64) {
+        self.range
+    }
+    /// The refined scan serves as the tuner's grid too: its resonance
+    /// needs the density, and its points are already computed.
+    fn grid(&self) -> Vec<Point> {
+        self.scan.clone()
+    }
+    fn scan(&self) -> Vec<Point> {
+        self.scan.clone()
+    }
+    fn stable(&self, kp: f64, ki: f64) -> bool {
+        self.nyquist_stable(kp, ki)
+    }
+    fn proportional_stable(&self, kp: f64) -> bool {
+        self.nyquist_stable(kp, 0.0)
+    }
+    fn torque_constant_n_m_per_a(&self) -> f64 {
+        self.torque_constant_n_m_per_a
+    }
+    fn current_gains(&self) -> (f64, f64) {
+        self.current
+    }
+    /// Not predicted: the drive's loop has no state space here (the
+    /// trial's own start-up gives the overshoot of the nonlinear model).
+    fn step_overshoot_pct(&self, _kp: f64, _ki: f64, _b: f64, _crossover: f64) -> f64 {
+        f64::NAN
+    }
+}
+
+/// The model with its current PIs redesigned by cancellation when the
+/// target names a bandwidth (both axes, as [`super::tune`] does).
+pub(super) fn with_target_current(model: &DriveModel, target: &TuneTarget) -> DriveModel {
+    let mut model = model.clone();
+    if let Some(bw) = target.current_bandwidth_rad_s {
+        let (kp, ki) = current_pi_by_cancellation(&model.drive.motor, bw);
+        let mut gains = model.drive.gains;
+        gains.current_kp = kp;
+        gains.current_ki = ki;
+        model.set_gains(gains);
+    }
+    model
+}
+
+/// Tune the speed PI on the drive's own speed loop about `op` under
+/// `control` (the target's plant is not read; its delay is extra to the
+/// drive's own). Stops when `budget` runs out.
+pub fn tune_drive_within(
+    model: &DriveModel,
+    op: &OperatingPoint,
+    control: Control,
+    target: &TuneTarget,
+    budget: &Budget,
+) -> Result<TunedGains, TuneError> {
+    target.validate()?;
+    let model = with_target_current(model, target);
+    let plant = DriveLoop::new(&model, op, control, target.delay_s)?;
+    tune_plant_within(&plant, target, budget)
+}
+
+/// The margins of given speed gains on the drive's own speed loop.
+pub fn analyse_on_drive(
+    model: &DriveModel,
+    op: &OperatingPoint,
+    control: Control,
+    kp: f64,
+    ki: f64,
+) -> Result<super::Margins, TuneError> {
+    let plant = DriveLoop::new(model, op, control, 0.0)?;
+    Ok(super::margins::analyse_loop(&plant, kp, ki, 1.0))
+}
