@@ -416,3 +416,182 @@ fn manufacturing_options_draw_yield_against_cost_and_the_distribution() {
     let _ = server.kill();
     let _ = server.wait();
 }
+
+/// The text of the summary cell `class` for `feedback` on the Bode page.
+fn summary_cell<'a>(page: &'a str, class: &str, feedback: &str) -> &'a str {
+    page.split(&format!(
+        "<td class=\"{class}\" data-feedback=\"{feedback}\">"
+    ))
+    .nth(1)
+    .unwrap_or_else(|| panic!("no {class} cell for {feedback}"))
+    .split("</td>")
+    .next()
+    .unwrap()
+}
+
+/// The responses the page must show, from the library itself: the paper
+/// drive as `POST /v1/frequency-responses` builds it, its default friction.
+fn paper_frf(
+    control: feedopt::drive::servo::Control,
+    feedback: feedopt::drive::servo::Feedback,
+    feed_mm_s: f64,
+    kv_per_s: Option<f64>,
+    per_decade: usize,
+) -> feedopt::report::frf::FrfReport {
+    let mut drive = feedopt::drive::FeedDrive::with_gear(feedopt::gear::GearDesign::preset(
+        feedopt::gear::Preset::Paper,
+    ));
+    if let Some(kv) = kv_per_s {
+        drive.position.kv_per_s = kv;
+    }
+    feedopt::report::frf::frf_report(
+        "preset paper",
+        &drive.model().unwrap(),
+        feed_mm_s,
+        313.6,
+        control,
+        feedback,
+        None,
+        per_decade,
+    )
+    .unwrap()
+}
+
+/// The Bode page of the paper drive (plain HTTP, no browser needed): four
+/// log-frequency plots with both feedbacks, and the numbers the library
+/// computes, at the defaults and at a chosen operating point.
+#[test]
+fn the_frequency_response_page_shows_the_librarys_numbers_for_both_feedbacks() {
+    use feedopt::drive::servo::{Control, Feedback};
+    let dir = common::fixture::TempDir::new("dashboard-frf");
+    let url = dir.sqlite("f.db");
+    let (mut server, addr, _) = common::http::spawn_serve(&["--db", &url], None);
+    assert!(http(&addr, "GET", "/", None).contains("href=\"/frequency-responses\""));
+    let (status, _, page) = common::http::request(&addr, "GET", "/frequency-responses", None, &[]);
+    assert_eq!(status, 200, "{page}");
+    assert!(page.matches("<svg").count() >= 4, "four plots");
+    assert!(page.contains("frequency, Hz (log)") && page.contains("compliance, um/N (log)"));
+    assert!(page.contains("semi_closed") && page.contains("full_closed"));
+    assert!(page.contains("<b>50 mm/s</b>") && page.contains("<b>sampled</b> control"));
+    for feedback in [Feedback::SemiClosed, Feedback::FullClosed] {
+        let want = paper_frf(Control::Sampled, feedback, 50.0, None, 20);
+        let name = feedback.as_str();
+        let f = want
+            .frf
+            .first_resonance_hz
+            .expect("the paper drive resonates");
+        assert_eq!(
+            summary_cell(&page, "first-resonance", name),
+            format!("{f:.1} Hz"),
+            "{name}"
+        );
+        let bw = want.frf.bandwidth_hz.expect("a bandwidth below 2 kHz");
+        assert_eq!(
+            summary_cell(&page, "bandwidth", name),
+            format!("{bw:.1} Hz")
+        );
+        assert_eq!(
+            summary_cell(&page, "compliance-peak", name),
+            format!(
+                "{:.4} um/N at {:.1} Hz",
+                want.frf.compliance_peak_um_per_n, want.frf.compliance_peak_hz
+            )
+        );
+        assert_eq!(summary_cell(&page, "kv", name), "20 1/s");
+        assert!(
+            page.contains(&format!("first resonance {f:.1} Hz")),
+            "marked"
+        );
+        assert!(page.contains(&format!("{name} -3 dB {bw:.1} Hz")), "marked");
+        // The margins table: the position loop's phase margin.
+        let pm = want
+            .frf
+            .loops
+            .iter()
+            .find(|l| l.name == "position")
+            .and_then(|l| l.phase_margin_deg)
+            .unwrap();
+        let row = page
+            .split(&format!("data-feedback=\"{name}\" data-loop=\"position\">"))
+            .nth(1)
+            .unwrap()
+            .split("</tr>")
+            .next()
+            .unwrap();
+        assert!(row.contains(&format!("<td>{pm:.1} deg</td>")), "{row}");
+        // Every series draws every point, and each plot says how many.
+        let n = want.frf.points.len();
+        assert_eq!(n, 68, "20 a decade over 3.3 decades, both ends");
+        assert!(page.contains(&format!("({n} points a feedback)")));
+    }
+    assert_eq!(page.matches("data-points=\"68\"").count(), 8);
+
+    // A chosen operating point and control model.
+    let (status, _, page) = common::http::request(
+        &addr,
+        "GET",
+        "/frequency-responses?control=continuous&feed_mm_s=200&kv_per_s=35&per_decade=10",
+        None,
+        &[],
+    );
+    assert_eq!(status, 200, "{page}");
+    assert!(page.contains("<b>200 mm/s</b>") && page.contains("<b>continuous</b> control"));
+    let want = paper_frf(
+        Control::Continuous,
+        Feedback::FullClosed,
+        200.0,
+        Some(35.0),
+        10,
+    );
+    assert_eq!(summary_cell(&page, "kv", "full_closed"), "35 1/s");
+    let bw = want.frf.bandwidth_hz.unwrap();
+    assert_eq!(
+        summary_cell(&page, "bandwidth", "full_closed"),
+        format!("{bw:.1} Hz")
+    );
+    assert_eq!(want.frf.points.len(), 35);
+    assert_eq!(page.matches("data-points=\"35\"").count(), 8);
+    let _ = server.kill();
+    let _ = server.wait();
+}
+
+/// A bad parameter of the Bode page is the API's 422 with a JSON error
+/// naming the field, checked by the REST request's ranges.
+#[test]
+fn the_frequency_response_page_rejects_bad_parameters_as_json() {
+    let dir = common::fixture::TempDir::new("dashboard-frf-bad");
+    let url = dir.sqlite("b.db");
+    let (mut server, addr, _) = common::http::spawn_serve(&["--db", &url], None);
+    for (query, field) in [
+        ("control=bogus", "control"),
+        ("per_decade=0", "per_decade"),
+        ("per_decade=201", "per_decade"),
+        ("feed_mm_s=5000", "feed_mm_s"),
+        ("feed_mm_s=fast", "feed_mm_s"),
+        ("kv_per_s=-1", "kv_per_s"),
+        ("position_ms=1", "position_ms"),
+        ("kv_per_s=20&position_ms=1.5", "position_ms"),
+    ] {
+        let (status, head, body) = common::http::request(
+            &addr,
+            "GET",
+            &format!("/frequency-responses?{query}"),
+            None,
+            &[],
+        );
+        assert_eq!(status, 422, "{query}: {body}");
+        assert!(
+            head.to_ascii_lowercase().contains("application/json"),
+            "{head}"
+        );
+        let v: serde_json::Value = serde_json::from_str(&body).unwrap();
+        assert_eq!(v["error"], "invalid", "{query}: {body}");
+        let detail = v["detail"].as_str().unwrap();
+        assert!(
+            detail.starts_with(&format!("{field}: ")),
+            "{query}: {detail}"
+        );
+    }
+    let _ = server.kill();
+    let _ = server.wait();
+}

@@ -397,6 +397,24 @@ pub struct FrfRequest {
     pub per_decade: u32,
 }
 
+/// The request with every field at its default (the paper drive at
+/// 50 mm/s, sampled control, semi-closed).
+impl Default for FrfRequest {
+    fn default() -> Self {
+        Self {
+            preset: None,
+            gear: None,
+            feed_mm_s: fifty(),
+            friction_n: friction(),
+            control: sampled(),
+            feedback: Default::default(),
+            kv_per_s: None,
+            position_ms: None,
+            per_decade: twenty(),
+        }
+    }
+}
+
 fn sampled() -> crate::drive::servo::Control {
     crate::drive::servo::Control::Sampled
 }
@@ -412,6 +430,16 @@ pub(super) async fn frequency_responses(
     State(state): State<AppState>,
     ApiJson(req): ApiJson<FrfRequest>,
 ) -> ApiResult<Json<FrfReport>> {
+    Ok(Json(frequency_responses_of(&state, req).await?))
+}
+
+/// The responses `req` asks for, checked and computed under the tuning
+/// budget as `POST /v1/frequency-responses` answers them (the dashboard's
+/// Bode page calls it too).
+pub(crate) async fn frequency_responses_of(
+    state: &AppState,
+    req: FrfRequest,
+) -> ApiResult<FrfReport> {
     let (source, gear) = gear_of(req.preset, req.gear.as_ref())?;
     let check = |field: &str, range: crate::range::Range, v: f64| {
         range
@@ -443,8 +471,8 @@ pub(super) async fn frequency_responses(
     let model = drive
         .model()
         .map_err(|e| ApiError::invalid(format!("gear: {e}")))?;
-    let report = run_budgeted(
-        &state,
+    run_budgeted(
+        state,
         state.budgets.tuning,
         1,
         "frequency responses",
@@ -461,8 +489,7 @@ pub(super) async fn frequency_responses(
             )?)
         },
     )
-    .await?;
-    Ok(Json(report))
+    .await
 }
 
 /// `POST /v1/tuning/pi` body: a [`TuneSpec`] (with M_s defaulting to 1.4)

@@ -9,7 +9,8 @@ mod compute;
 mod ops;
 mod studies;
 
-pub use compute::{SimulationRequest, TuneRequest};
+pub(crate) use compute::frequency_responses_of;
+pub use compute::{FrfRequest, SimulationRequest, TuneRequest};
 
 use super::error::{ApiError, ErrorBody};
 use super::{AppState, BODY_LIMIT_BYTES};

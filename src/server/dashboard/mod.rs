@@ -3,6 +3,7 @@
 //! units and legends; pages refresh every 2 s while a study runs.
 
 mod compare;
+mod frf;
 mod options;
 pub mod parallel;
 pub mod plot;
@@ -27,6 +28,7 @@ pub fn router() -> Router<AppState> {
         .route("/studies/{id}/trials", get(table::trials))
         .route("/studies/{id}/trials/{number}", get(trial::trial))
         .route("/compare", get(compare::compare))
+        .route("/frequency-responses", get(frf::frequency_responses))
         .route("/grade-comparisons/{id}", get(grade_comparison))
 }
 
@@ -69,6 +71,9 @@ pub async fn index(State(state): State<AppState>) -> Result<Html<String>, ApiErr
         );
     }
     body.push_str("</table>");
+    body.push_str(
+        r#"<p><a href="/frequency-responses">Frequency responses of the paper drive</a></p>"#,
+    );
     if rows.is_empty() {
         body.push_str("<p>No studies yet: POST a study spec to <code>/v1/studies</code>.</p>");
     }
