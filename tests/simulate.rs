@@ -560,8 +560,8 @@ fn the_shaft_line_at_30_mm_s_comes_from_whole_revolutions_or_not_at_all() {
             .te_orders
             .iter()
             .chain(&short.te_orders)
-            .find(|o| (o.hz - p.hz).abs() <= 0.01 * o.hz)
-            .unwrap_or_else(|| panic!("{p:?} is not within 1 % of any order"));
-        assert_eq!(o.hz, p.hz);
+            .find(|o| o.hz == p.hz)
+            .unwrap_or_else(|| panic!("{p:?} is not on any order's frequency"));
+        assert!(o.amplitude.is_some(), "{p:?} from an unresolved order {o:?}");
     }
 }

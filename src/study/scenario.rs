@@ -134,11 +134,13 @@ impl ScenarioSpec {
         self
     }
 
-    /// A fixed feed and duration (the single runs of the CLI and the API).
+    /// A fixed feed and duration under the paper's continuous model (as
+    /// the single runs of the CLI and the API default to).
     pub fn fixed(feed_mm_s: f64, duration_s: f64) -> Self {
         Self {
             feed_mm_s: Param::Fixed(feed_mm_s),
             duration_s: Some(duration_s),
+            control: Some(Control::Continuous),
             ..Self::default()
         }
     }
