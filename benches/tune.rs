@@ -1,6 +1,8 @@
 //! Bench: one speed-PI tune (CCP with clarabel, grid refinement, final
 //! verification) of the rigid plant at M_s = 1.4, and the other cases the
-//! external check runs. Prints figures; asserts nothing.
+//! external check runs; then the drive plant (the linearised drive's own
+//! speed loop, sampled and continuous), which a sampled study trial tunes
+//! on, beside them in the same run. Prints figures; asserts nothing.
 //! Run: cargo bench --bench tune
 
 use feedopt::drive::FeedDrive;
@@ -9,7 +11,7 @@ use std::time::Instant;
 
 fn main() {
     let drive = FeedDrive::paper();
-    for plant in [PlantModel::Rigid, PlantModel::TwoMass] {
+    for plant in [PlantModel::Rigid, PlantModel::TwoMass, PlantModel::Drive] {
         for (ms, delay_us) in [(1.4, 0.0), (2.0, 0.0), (1.4, 250.0), (2.0, 250.0)] {
             let target = TuneTarget {
                 ms,
@@ -21,6 +23,8 @@ fn main() {
             let mut last = None;
             for _ in 0..21 {
                 let t0 = Instant::now();
+                // The drive plant at the paper's 50 mm/s, sampled (the
+                // default point of `feedopt tune --plant drive`).
                 let t = tune(&drive, &target).expect("tunable");
                 walls.push(t0.elapsed().as_secs_f64() * 1e3);
                 last = Some(t);
@@ -28,8 +32,9 @@ fn main() {
             walls.sort_by(|a, b| a.total_cmp(b));
             let t = last.unwrap();
             println!(
-                "tune {plant:?} M_s {ms} delay {delay_us} us: {:.2} ms (median of 21; goal <= 10 ms for rigid 1.4) kp {:.5e} ki {:.5e} M_s {:.5} PM {:.2} deg GM {} crossover {:.1} rad/s, {} iterations, {} QPs",
+                "tune {plant:?} M_s {ms} delay {delay_us} us: {:.2} ms (median of 21; goal <= 10 ms for rigid 1.4) {} points, kp {:.5e} ki {:.5e} M_s {:.5} PM {:.2} deg GM {} crossover {:.1} rad/s, {} iterations, {} QPs",
                 walls[10],
+                t.grid_points,
                 t.kp,
                 t.ki,
                 t.margins.ms,

@@ -562,6 +562,9 @@ fn the_shaft_line_at_30_mm_s_comes_from_whole_revolutions_or_not_at_all() {
             .chain(&short.te_orders)
             .find(|o| o.hz == p.hz)
             .unwrap_or_else(|| panic!("{p:?} is not on any order's frequency"));
-        assert!(o.amplitude.is_some(), "{p:?} from an unresolved order {o:?}");
+        assert!(
+            o.amplitude.is_some(),
+            "{p:?} from an unresolved order {o:?}"
+        );
     }
 }

@@ -37,11 +37,13 @@ pub const DEFAULT_FRICTION_N: f64 = 313.6;
 /// The lowest frequency of every grid, rad/s (that of the closed-form
 /// plants).
 const FROM_RAD_S: f64 = 0.1;
-/// The stability scan: four times the tuner's grid, 240 points a decade
-/// (1 % apart), so that 1 + L turns by well under half a turn between
-/// points even through the drive-train mode, whose phase swings by 180 deg
-/// over about 2 zeta = 10 % of its frequency.
-const SCAN_PER_DECADE: usize = POINTS_PER_DECADE * 4;
+/// The scan before its refinement: twice the closed-form plants' working
+/// grid, 120 points a decade (1.9 % apart); the refinement then halves
+/// the spacing wherever the loop turns or changes fast (the drive-train
+/// mode, whose phase swings by 180 deg over about 2 zeta = 3 % of its
+/// frequency), so that 1 + L turns by well under half a turn between
+/// points everywhere.
+const SCAN_PER_DECADE: usize = POINTS_PER_DECADE * 2;
 
 /// Refinement of the scan: at most this turn of g and this change of
 /// ln |g| between neighbours, by at most this many halvings (1/16 of the

@@ -471,18 +471,21 @@ impl SpeedLoopPlant {
         TAU * self.lin.controller.nyquist_hz(Loop::Speed)
     }
 
-    /// The current loop's (its stability is the speed loop's premise).
+    /// The current loop's margins (its stability is the speed loop's
+    /// premise), on a scan of 50 points a decade: its crossovers are
+    /// bisected, and the phase margin it is judged by is tens of degrees
+    /// (a quarter of the cost of the frequency responses' 200).
     pub fn current_loop_margins(&self) -> LoopMargins {
-        loop_margins(&self.lin, Loop::Current)
+        loop_margins_at(&self.lin, Loop::Current, 50)
     }
 }
 
 fn loop_margins(lin: &Linearised, lp: Loop) -> LoopMargins {
-    let grid = log_frequencies(
-        MARGIN_FROM_HZ,
-        lin.controller.nyquist_hz(lp),
-        SCAN_PER_DECADE,
-    );
+    loop_margins_at(lin, lp, SCAN_PER_DECADE)
+}
+
+fn loop_margins_at(lin: &Linearised, lp: Loop, per_decade: usize) -> LoopMargins {
+    let grid = log_frequencies(MARGIN_FROM_HZ, lin.controller.nyquist_hz(lp), per_decade);
     margins_of(lp.name(), |f| lin.loop_gain(TAU * f, lp), &grid)
 }
 
