@@ -16,9 +16,19 @@ use feedopt::study::{evaluate_profiled, sample, Outcome, StudySpec};
 use feedopt::worker::runner;
 use std::time::Instant;
 
-const SPEC: &str = r#"{"name":"trial profile","scenario":{"duration_s":10},
+/// The profile's study as it was measured since issue 3: the continuous
+/// model, tuned on the rigid plant with 250 us of lumped delay.
+const SPEC: &str = r#"{"name":"trial profile","scenario":{"duration_s":10,"control":"continuous"},
     "gear":{"helix_deg":{"range":[12,28]},"grade":{"range":[4,9],"int":true}},
-    "controller":{"tune":{"ms":1.4,"delay_us":250}},
+    "controller":{"tune":{"ms":1.4,"delay_us":250,"plant":"rigid"}},
+    "objectives":[{"metric":"te_rms_um","direction":"min"}],
+    "sampler":{"kind":"lhs","trials":15,"seed":5}}"#;
+
+/// The same study with today's defaults: sampled control, tuned on the
+/// sampled drive's own speed loop.
+const SAMPLED_SPEC: &str = r#"{"name":"trial profile, sampled","scenario":{"duration_s":10},
+    "gear":{"helix_deg":{"range":[12,28]},"grade":{"range":[4,9],"int":true}},
+    "controller":{"tune":{"ms":1.4}},
     "objectives":[{"metric":"te_rms_um","direction":"min"}],
     "sampler":{"kind":"lhs","trials":15,"seed":5}}"#;
 
@@ -28,7 +38,20 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    let spec: StudySpec = serde_json::from_str(SPEC).expect("the bench's spec parses");
+    profile(
+        "one trial, paper-coupled 10 s, continuous, tuned on the rigid plant (M_s 1.4, 250 us)",
+        SPEC,
+    );
+    profile(
+        "one trial, paper-coupled 10 s, sampled, tuned on the sampled drive (M_s 1.4)",
+        SAMPLED_SPEC,
+    );
+    the_rest();
+}
+
+/// The phases of one study's trials, medians.
+fn profile(label: &str, json: &str) {
+    let spec: StudySpec = serde_json::from_str(json).expect("the bench's spec parses");
     let trials = sample(&spec);
     // One trial to warm the caches and the allocator, not counted.
     evaluate_profiled(&spec, &trials[0], &Budget::unlimited());
@@ -61,8 +84,7 @@ fn main() {
     }
     let wall = median(walls);
     println!(
-        "one trial, paper-coupled 10 s, tuned (M_s 1.4, 250 us), one core: {wall:.2} ms \
-         (median of {}; goal <= 10 ms)",
+        "{label}, one core: {wall:.2} ms (median of {}; goal <= 10 ms)",
         trials.len()
     );
     for (name, v) in names.iter().zip(laps) {
@@ -75,6 +97,11 @@ fn main() {
         median(encode_ms),
         median(stored_bytes)
     );
+}
+
+/// The scores beside their first version, and the store's write.
+fn the_rest() {
+    let spec: StudySpec = serde_json::from_str(SPEC).expect("the bench's spec parses");
 
     // The scores beside their first version, interleaved so that the
     // machine's drift falls on both alike (the fastest of each, and the
