@@ -35,6 +35,7 @@ fn main() {
         feeds_mm_s: feeds.clone(),
         revolutions: 2,
         dead_time_v: None,
+        control: None,
         controller: ControllerSpace::default(),
     };
     let spec = sweep.study().expect("a valid sweep");

@@ -200,6 +200,9 @@ pub struct SweepArgs {
     /// Inverter dead-time voltage U_dt, 0..=50 V (adds the 6 f_e orders); off by default
     #[arg(long = "dead-time-v", value_parser = ranged(scenario::DEAD_TIME_V))]
     pub dead_time_v: Option<f64>,
+    /// Controller model: sampled (the digital loops, the default) or continuous (the paper's)
+    #[arg(long, value_parser = control())]
+    pub control: Option<Control>,
     #[command(flatten)]
     pub db: DbArgs,
     /// Worker threads, 1..=1024 (default: all cores)

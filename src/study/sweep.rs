@@ -67,6 +67,8 @@ pub struct SweepSpec {
     pub feeds_mm_s: Vec<f64>,
     pub revolutions: u32,
     pub dead_time_v: Option<f64>,
+    /// The controller model (absent: sampled, the default of new work).
+    pub control: Option<crate::drive::servo::Control>,
     pub controller: ControllerSpace,
 }
 
@@ -104,6 +106,7 @@ impl SweepSpec {
                 duration_s: None,
                 revolutions: Some(self.revolutions),
                 dead_time_v: self.dead_time_v,
+                control: self.control,
                 ..ScenarioSpec::default()
             }
             .with_stored_defaults(),

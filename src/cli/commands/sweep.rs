@@ -28,6 +28,7 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         feeds_mm_s: feeds.clone(),
         revolutions: args.revolutions,
         dead_time_v: args.dead_time_v,
+        control: args.control,
         controller: ControllerSpace::default(),
     };
     let spec = sweep.study().map_err(|source| CliError::Spec {
