@@ -341,6 +341,38 @@ fn continuous_control_when_selected_is_the_default_to_the_byte() {
     assert_ne!(default, sampled);
 }
 
+/// The paper's motor-step test keeps the continuous model by default (to
+/// the byte) and runs under the digital cascade when asked: the one-sample
+/// delay and the holds add phase lag at the speed loop's crossover, so the
+/// 500 -> 750.73 r/min step overshoots a little more (3.33 against 3.20 %)
+/// and settles about as fast.
+#[test]
+fn motor_step_runs_sampled_when_asked() {
+    let base = ["simulate", "--scenario", "motor-step", "--json"];
+    let strip = |mut v: Value| {
+        v.as_object_mut().unwrap().remove("wall_ms");
+        v
+    };
+    let default = strip(json_of(&base));
+    let mut continuous = base.to_vec();
+    continuous.extend(["--control", "continuous"]);
+    assert_eq!(default, strip(json_of(&continuous)));
+    let mut sampled = base.to_vec();
+    sampled.extend(["--control", "sampled"]);
+    let sampled = strip(json_of(&sampled));
+    let (oc, os) = (
+        default["overshoot_pct"].as_f64().unwrap(),
+        sampled["overshoot_pct"].as_f64().unwrap(),
+    );
+    let (sc, ss) = (
+        default["settling_ms"].as_f64().unwrap(),
+        sampled["settling_ms"].as_f64().unwrap(),
+    );
+    eprintln!("motor step: overshoot {oc:.3} -> {os:.3} %, settling {sc:.1} -> {ss:.1} ms");
+    assert!(os > oc && os < oc + 1.0, "{oc} {os}");
+    assert!((ss / sc - 1.0).abs() < 0.2, "{sc} {ss}");
+}
+
 /// The same study through the CLI and through REST: both store the
 /// library's metrics, trial by trial (the feedback a parameter, 0 and 1).
 #[test]

@@ -18,7 +18,7 @@ pub use score::{
     te_window_stats, CoupledScores,
 };
 pub use simulate::{
-    simulate_coupled, simulate_coupled_within, simulate_motion, simulate_motor_step, CoupledRun,
-    CoupledScenario, Method, MotionRun, MotorStepResult, MotorStepScenario, Record, SimError,
-    MOTOR_SPEED_MAX_RAD_S,
+    simulate_coupled, simulate_coupled_within, simulate_motion, simulate_motor_step,
+    simulate_motor_step_with, CoupledRun, CoupledScenario, Method, MotionRun, MotorStepResult,
+    MotorStepScenario, Record, SimError, MOTOR_SPEED_MAX_RAD_S,
 };

@@ -534,6 +534,25 @@ pub fn simulate_motor_step(
     sys: &MotorAlone,
     s: &MotorStepScenario,
 ) -> Result<MotorStepResult, SimError> {
+    simulate_motor_step_with(
+        sys,
+        s,
+        Control::Continuous,
+        &super::servo::ServoLoops::default(),
+    )
+}
+
+/// [`simulate_motor_step`] under a controller model: `Sampled` runs the
+/// motor under the digital cascade of `loops` (speed and current loops at
+/// their rates, one sample of computation delay, the quantised encoder and
+/// its filtered differenced speed), RK4 within each current period at the
+/// largest step <= the scenario's that divides it.
+pub fn simulate_motor_step_with(
+    sys: &MotorAlone,
+    s: &MotorStepScenario,
+    control: Control,
+    loops: &super::servo::ServoLoops,
+) -> Result<MotorStepResult, SimError> {
     if !(s.duration_s > s.spectrum_start_s
         && s.duration_s <= 60.0
         && s.step_s > 0.0
@@ -551,9 +570,7 @@ pub fn simulate_motor_step(
     let every = ((1.0 / s.record_hz) / h).round().max(1.0) as usize;
     let mut x = MotorState::default();
     let mut rec = Record::default();
-
-    for n in 0..steps {
-        let t = n as f64 * h;
+    let command_at = |t: f64| {
         let w = if t < s.step_time_s {
             s.initial_rpm
         } else {
@@ -564,6 +581,15 @@ pub fn simulate_motor_step(
         } else {
             s.final_load_n_m
         };
+        (w, load)
+    };
+    if control == Control::Sampled {
+        return motor_step_sampled(&sys, s, loops, command_at);
+    }
+
+    for n in 0..steps {
+        let t = n as f64 * h;
+        let (w, load) = command_at(t);
         x = sys.rk4_step(&x, h, w, load);
         if (n + 1) % every == 0 {
             if !x.speed_rad_s.is_finite() || !x.current.q.is_finite() {
@@ -581,6 +607,87 @@ pub fn simulate_motor_step(
             rec.load_accel_m_s2.push(0.0);
         }
     }
+    Ok(motor_step_scores(&sys, s, rec, steps))
+}
+
+/// The sampled motor-step run (see [`simulate_motor_step_with`]).
+fn motor_step_sampled(
+    sys: &MotorAlone,
+    s: &MotorStepScenario,
+    loops: &super::servo::ServoLoops,
+    command_at: impl Fn(f64) -> (f64, f64),
+) -> Result<MotorStepResult, SimError> {
+    loops
+        .validate()
+        .map_err(|(field, e)| SimError::Invalid(format!("servo {field}: {e}")))?;
+    let tc = 1.0 / loops.current_loop_hz;
+    let sub = (tc / s.step_s).ceil().max(1.0) as usize;
+    let h = tc / sub as f64;
+    let periods = (s.duration_s / tc).round() as usize;
+    let every = ((1.0 / s.record_hz) / tc).round().max(1.0) as usize;
+    let mut digital = Digital::new(
+        *loops,
+        None,
+        Plant {
+            speed: sys.control.speed,
+            current: sys.control.current_q,
+            // No position loop and no feed-forward here.
+            rad_per_m: 1.0,
+            accel_current_a_s2: 0.0,
+        },
+    )
+    .map_err(SimError::Invalid)?;
+    let mut x = MotorState::default();
+    let mut rec = Record::default();
+    for n in 0..periods {
+        let t = n as f64 * tc;
+        let (w, load) = command_at(t);
+        let measured = Measured {
+            motor_angle_rad: x.angle_rad,
+            carriage_m: 0.0,
+            current: x.current,
+        };
+        let command = Command {
+            speed_rad_s: w,
+            angle_rad: 0.0,
+            accel_rad_s2: 0.0,
+        };
+        let u = digital.sample(n, &measured, &command);
+        for _ in 0..sub {
+            x = sys.rk4_held_step(&x, h, u, load);
+        }
+        if (n + 1) % every == 0 {
+            if !x.speed_rad_s.is_finite()
+                || !x.current.q.is_finite()
+                || x.speed_rad_s.abs() > 10.0 * w.abs().max(1.0)
+            {
+                return Err(SimError::Diverged {
+                    time_s: t + tc,
+                    reason: format!(
+                        "motor speed {:.0} rad/s against a command of {:.0}",
+                        x.speed_rad_s, w
+                    ),
+                });
+            }
+            rec.time_s.push(t + tc);
+            rec.motor_speed_rpm.push(x.speed_rad_s * RPM_PER_RAD_S);
+            rec.i_d_a.push(x.current.d);
+            rec.i_q_a.push(x.current.q);
+            rec.load_position_mm.push(0.0);
+            rec.transmission_error_um.push(0.0);
+            rec.load_accel_m_s2.push(0.0);
+        }
+    }
+    Ok(motor_step_scores(sys, s, rec, periods * sub))
+}
+
+/// The motor-step run's step response and labelled speed spectrum.
+fn motor_step_scores(
+    sys: &MotorAlone,
+    s: &MotorStepScenario,
+    rec: Record,
+    steps: usize,
+) -> MotorStepResult {
     let step = step_response(
         &rec.time_s,
         &rec.motor_speed_rpm,
@@ -603,11 +710,11 @@ pub fn simulate_motor_step(
         resonance_bandwidths_hz: Vec::new(),
         f_segment_hz: None,
     };
-    Ok(MotorStepResult {
+    MotorStepResult {
         overshoot_pct: step.overshoot_pct,
         settling_ms: step.settling_ms,
         speed_peaks: c.labelled_peaks(&spectrum, 1e-3, 10),
         steps,
         record: rec,
-    })
+    }
 }

@@ -98,6 +98,34 @@ impl MotorAlone {
             .axpy(h / 6.0, &k4)
     }
 
+    /// Time derivative of the motor alone under a voltage command held by
+    /// a digital drive (plus the dead-time error) and a load torque: the
+    /// continuous controller's states do not move.
+    #[inline]
+    pub fn held_derivative(&self, x: &MotorState, command: Dq, load_n_m: f64) -> MotorState {
+        let u = self.applied_voltage(x, command);
+        let torque = self.motor.torque_n_m(x.current);
+        MotorState {
+            angle_rad: x.speed_rad_s,
+            speed_rad_s: (torque - load_n_m) / self.motor.inertia_kg_m2,
+            current: self.motor.current_derivatives(x.current, u, x.speed_rad_s),
+            control: ControlState::default(),
+        }
+    }
+
+    /// [`Self::rk4_step`] under a held voltage command.
+    pub fn rk4_held_step(&self, x: &MotorState, h: f64, command: Dq, load_n_m: f64) -> MotorState {
+        let f = |x: &MotorState| self.held_derivative(x, command, load_n_m);
+        let k1 = f(x);
+        let k2 = f(&x.axpy(0.5 * h, &k1));
+        let k3 = f(&x.axpy(0.5 * h, &k2));
+        let k4 = f(&x.axpy(h, &k3));
+        x.axpy(h / 6.0, &k1)
+            .axpy(h / 3.0, &k2)
+            .axpy(h / 3.0, &k3)
+            .axpy(h / 6.0, &k4)
+    }
+
     /// Electrical input power at a state, W (for energy checks).
     pub fn electrical_power_w(&self, x: &MotorState, speed_ref_rad_s: f64) -> f64 {
         let out = self

@@ -7,7 +7,7 @@ use crate::cli::{emit, print_json, render, CliError};
 use feedopt::drive::motion::{MotionKind, MotionSpec};
 use feedopt::drive::servo::Control;
 use feedopt::drive::{
-    score_coupled, simulate_coupled, simulate_motor_step, CoupledScenario, FeedDrive, Method,
+    score_coupled, simulate_coupled, simulate_motor_step_with, CoupledScenario, FeedDrive, Method,
     MotorStepScenario,
 };
 use feedopt::drive::{simulate_motion, Record};
@@ -26,11 +26,6 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
     let started = std::time::Instant::now();
     let (json, text, record) = match args.scenario {
         Scenario::MotorStep => {
-            if args.control == Some(Control::Sampled) {
-                return Err(CliError::Usage(
-                    "--control sampled: motor-step is the paper's continuous motor test; the sampled loops run in the coupled scenarios (paper-coupled, move, reversal, sine)".into(),
-                ));
-            }
             if args.model_json.is_some() {
                 return Err(CliError::Usage(
                     "--model-json: only the paper-coupled scenario has the drive's model".into(),
@@ -57,7 +52,12 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
                 }
                 sc.duration_s = d;
             }
-            let result = simulate_motor_step(&MotorAlone::paper(), &sc)?;
+            let result = simulate_motor_step_with(
+                &MotorAlone::paper(),
+                &sc,
+                args.control.unwrap_or(Control::Continuous),
+                &feedopt::drive::servo::ServoLoops::default(),
+            )?;
             let wall_ms = started.elapsed().as_secs_f64() * 1e3;
             let report = motor_step_report(&result, &sc, wall_ms);
             (
