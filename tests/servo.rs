@@ -86,8 +86,7 @@ fn a_high_gain_speed_loop_fails_under_sampled_control_with_its_reason() {
     scenario.duration_s = 2.0;
     scenario.control = feedopt::drive::servo::Control::Sampled;
     let error = feedopt::drive::simulate_coupled(&drive.model().unwrap(), &scenario)
-        .err()
-        .expect("kp 900 diverges under sampled control")
+        .expect_err("kp 900 diverges under sampled control")
         .to_string();
     assert!(error.contains("simulation diverged at t = 0.00"), "{error}");
 }

@@ -133,8 +133,10 @@ impl DriveLoop {
         let (Some(first), Some(last)) = (self.scan.first(), self.scan.last()) else {
             return false;
         };
-        // Still gain at the Nyquist frequency: the scan cannot judge it.
-        if !(last.loop_gain(kp, ki).norm() < 1.0) {
+        // Still gain at the Nyquist frequency (or none to read): the scan
+        // cannot judge it.
+        let top = last.loop_gain(kp, ki).norm();
+        if top.is_nan() || top >= 1.0 {
             return false;
         }
         let mut prev = one + first.loop_gain(kp, ki);

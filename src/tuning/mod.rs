@@ -6,14 +6,16 @@
 //! ([`crate::motor::control::current_pi_by_cancellation`]).
 
 pub mod drive_loop;
+pub mod entry;
 pub mod margins;
 pub mod pi;
 pub mod position;
 pub mod response;
 
 pub use drive_loop::{analyse_on_drive, tune_drive_within, DriveLoop};
+pub use entry::{analyse_gains, tune, tune_within};
 pub use margins::{analyse, analyse_loop, Margins, SpeedLoop};
-pub use pi::{tune, tune_plant, tune_within, TuneError, TuneStop, TuneTarget, TunedGains};
+pub use pi::{tune_plant, TuneError, TuneStop, TuneTarget, TunedGains};
 
 /// The ranges of the tuner's inputs (see [`crate::range`]). Gains are the
 /// speed PI's (A per rad/s, A per rad) and the current PIs' (V/A, V/(A s)).

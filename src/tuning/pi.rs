@@ -18,13 +18,9 @@
 //! dT / (K_t k_i) (the speed integrator must supply dT / K_t of current),
 //! which is why k_i is the figure of merit.
 
-use super::margins::{analyse, analyse_loop, golden_max, sensitivity, Margins, Point, SpeedLoop};
+use super::margins::{analyse_loop, golden_max, sensitivity, Margins, Point, SpeedLoop};
 use super::response::{PlantModel, SpeedPlant};
 use crate::budget::Budget;
-use crate::drive::frf::OperatingPoint;
-use crate::drive::servo::Control;
-use crate::drive::{DriveModel, FeedDrive};
-use crate::motor::control::current_pi_by_cancellation;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 use nalgebra::Complex;
@@ -162,103 +158,6 @@ const PROXIMAL: f64 = 1e-3;
 /// Rows enter the QP where |S| is at least this fraction of the way from 1
 /// to M_s at the current gains (|S| ~ 1 wherever the loop gain is small).
 const ACTIVE_FRACTION: f64 = 0.5;
-
-/// Tune the speed PI of a drive.
-pub fn tune(drive: &FeedDrive, target: &TuneTarget) -> Result<TunedGains, TuneError> {
-    tune_within(drive, target, &Budget::unlimited())
-}
-
-/// [`tune`] that stops when `budget` runs out (checked every iteration).
-pub fn tune_within(
-    drive: &FeedDrive,
-    target: &TuneTarget,
-    budget: &Budget,
-) -> Result<TunedGains, TuneError> {
-    if target.plant == PlantModel::Drive {
-        let (model, op) = default_point(drive)?;
-        return super::drive_loop::tune_drive_within(&model, &op, Control::Sampled, target, budget);
-    }
-    tune_plant_within(&plant_for(drive, target)?, target, budget)
-}
-
-/// The drive's model and the steady feed [`PlantModel::Drive`] is
-/// linearised about when no study gives one.
-fn default_point(drive: &FeedDrive) -> Result<(DriveModel, OperatingPoint), TuneError> {
-    use super::drive_loop::{DEFAULT_FEED_M_S, DEFAULT_FRICTION_N};
-    let model = drive.model().map_err(|e| TuneError::Invalid {
-        field: "grade",
-        detail: e.to_string(),
-    })?;
-    let op = OperatingPoint::at_feed(&model, DEFAULT_FEED_M_S, DEFAULT_FRICTION_N);
-    Ok((model, op))
-}
-
-/// The plant a target asks for: its delay and set-point weight checked, the
-/// current PIs redesigned by cancellation when it names a bandwidth.
-fn plant_for(drive: &FeedDrive, target: &TuneTarget) -> Result<SpeedPlant, TuneError> {
-    target.validate()?;
-    let mut drive = drive.clone();
-    if let Some(bw) = target.current_bandwidth_rad_s {
-        let (kp, ki) = current_pi_by_cancellation(&drive.motor, bw);
-        drive.gains.current_kp = kp;
-        drive.gains.current_ki = ki;
-    }
-    Ok(SpeedPlant::from_drive(&drive, target.plant, target.delay_s))
-}
-
-/// Margins of given speed gains on a drive, in the tuner's result form
-/// (no iterations): for comparing hand-set or published gains.
-pub fn analyse_gains(
-    drive: &FeedDrive,
-    target: &TuneTarget,
-    kp: f64,
-    ki: f64,
-) -> Result<TunedGains, TuneError> {
-    for (field, v, range) in [
-        ("kp", kp, super::limits::SPEED_KP),
-        ("ki", ki, super::limits::SPEED_KI),
-    ] {
-        range.check(v).map_err(|e| TuneError::Invalid {
-            field,
-            detail: e.to_string(),
-        })?;
-    }
-    if target.plant == PlantModel::Drive {
-        target.validate()?;
-        let (model, op) = default_point(drive)?;
-        let model = super::drive_loop::with_target_current(&model, target);
-        let plant =
-            super::drive_loop::DriveLoop::new(&model, &op, Control::Sampled, target.delay_s)?;
-        let margins = analyse_loop(&plant, kp, ki, target.setpoint_weight);
-        let (current_kp, current_ki) = plant.current_gains();
-        return Ok(TunedGains {
-            kp,
-            ki,
-            margins,
-            current_kp,
-            current_ki,
-            iterations: 0,
-            qp_solves: 0,
-            ki_history: Vec::new(),
-            grid_points: 0,
-            stopped: TuneStop::GivenGains,
-        });
-    }
-    let plant = plant_for(drive, target)?;
-    let margins = analyse(&plant, kp, ki, target.setpoint_weight);
-    Ok(TunedGains {
-        kp,
-        ki,
-        margins,
-        current_kp: plant.current_kp,
-        current_ki: plant.current_ki,
-        iterations: 0,
-        qp_solves: 0,
-        ki_history: Vec::new(),
-        grid_points: 0,
-        stopped: TuneStop::GivenGains,
-    })
-}
 
 /// Tune the speed PI of a plant.
 pub fn tune_plant(plant: &SpeedPlant, target: &TuneTarget) -> Result<TunedGains, TuneError> {
@@ -487,7 +386,8 @@ fn peak_frequencies(plant: &impl SpeedLoop, kp: f64, ki: f64, grid: &[Point], ms
 mod tests {
     use super::*;
     use crate::drive::FeedDrive;
-    use crate::tuning::margins::{frequency_range, log_grid};
+    use crate::tuning::entry::tune;
+    use crate::tuning::margins::{analyse, frequency_range, log_grid};
 
     /// A trial stores the tuner's own margins when the tuning plant is the
     /// rigid one with b = 1 instead of scanning again: they are the scan of

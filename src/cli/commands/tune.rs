@@ -8,7 +8,7 @@ use feedopt::drive::FeedDrive;
 use feedopt::gear::Preset;
 use feedopt::report::tune::tune_report;
 use feedopt::study::TuneSpec;
-use feedopt::tuning::{pi::analyse_gains, tune};
+use feedopt::tuning::{analyse_gains, tune};
 
 pub fn run(args: &TuneArgs) -> Result<(), CliError> {
     let named = load::design_from(Some(Preset::Paper), args.design.as_deref())?;
