@@ -340,6 +340,62 @@ fn continuous_control_when_selected_is_the_default_to_the_byte() {
     assert_ne!(default, sampled);
 }
 
+/// The motions tune their loops for the drive that runs them: the speed PI
+/// on the sampled drive's own speed loop at the motion's feed (the gains
+/// of `feedopt tune --plant drive`, whose default point is the same 50
+/// mm/s against 313.6 N, to the bit), then k_v on its position loop. At
+/// speed M_s 2 the integral gain is 4.2 times the paper's, and the
+/// friction's reversal spike falls from 363 to 112 um.
+#[test]
+fn motions_tune_their_loops_for_the_drive_that_runs_them() {
+    let tuned = json_of(&["tune", "--plant", "drive", "--json"]);
+    let ms14 = json_of(&[
+        "simulate",
+        "--scenario",
+        "reversal",
+        "--tune-ms",
+        "1.4",
+        "--json",
+    ]);
+    assert_eq!(ms14["speed_kp"], tuned["kp"]);
+    assert_eq!(ms14["speed_ki"], tuned["ki"]);
+    let paper = json_of(&["simulate", "--scenario", "reversal", "--json"]);
+    assert_eq!(paper["speed_kp"].as_f64(), Some(0.013));
+    let ms2 = json_of(&[
+        "simulate",
+        "--scenario",
+        "reversal",
+        "--tune-ms",
+        "2",
+        "--position-ms",
+        "1.4",
+        "--json",
+    ]);
+    let spike = |v: &Value| v["reversal_spike_um"].as_f64().unwrap();
+    eprintln!(
+        "reversal spike: paper gains {:.1} um, tuned M_s 2 {:.1} um (k_v {:.2})",
+        spike(&paper),
+        spike(&ms2),
+        ms2["kv_per_s"]
+    );
+    assert!(ms2["speed_ki"].as_f64().unwrap() > 2.0 * 1.3);
+    assert!(spike(&ms2) < 0.5 * spike(&paper));
+    let kv = ms2["kv_per_s"].as_f64().unwrap();
+    assert!(kv > 1.0 && kv < 1000.0, "{kv}");
+    let out = feedopt()
+        .args([
+            "simulate",
+            "--scenario",
+            "paper-coupled",
+            "--tune-ms",
+            "1.4",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--tune-ms"));
+}
+
 /// The paper's motor-step test keeps the continuous model by default (to
 /// the byte) and runs under the digital cascade when asked: the one-sample
 /// delay and the holds add phase lag at the speed loop's crossover, so the

@@ -301,8 +301,16 @@ pub struct SimulateArgs {
     #[arg(long, default_value = "semi_closed", value_parser = feedback())]
     pub feedback: Feedback,
     /// move, reversal, sine: position-loop gain k_v, 0..=1000 1/s (default 20)
-    #[arg(long = "kv-per-s", value_parser = ranged(servo::limits::KV_PER_S))]
+    #[arg(long = "kv-per-s", conflicts_with = "position_ms", value_parser = ranged(servo::limits::KV_PER_S))]
     pub kv_per_s: Option<f64>,
+    /// move, reversal, sine: tune the speed PI first on the drive's own speed loop at the
+    /// motion's feed for this M_s, (1, 10] (default: the paper's gains)
+    #[arg(long = "tune-ms", value_parser = ranged(tuning::MS))]
+    pub tune_ms: Option<f64>,
+    /// move, reversal, sine: tune k_v first, the largest gain whose position loop keeps M_s
+    /// within this bound, (1, 10] (after --tune-ms when both are given)
+    #[arg(long = "position-ms", value_parser = ranged(tuning::MS))]
+    pub position_ms: Option<f64>,
     /// move, reversal: acceleration, (0, 50] m/s^2 (default 1)
     #[arg(long = "accel-m-s2")]
     pub accel_m_s2: Option<f64>,

@@ -661,14 +661,16 @@ pub fn motion(r: &feedopt::report::simulate::MotionReport) -> String {
     };
     let _ = writeln!(
         s,
-        "{} at {} mm/s, {} control, {} position loop, k_v {} 1/s (feed-forward: speed {}, acceleration {})",
+        "{} at {} mm/s, {} control, {} position loop, k_v {} 1/s (feed-forward: speed {}, acceleration {}), speed PI {:.4e} A/(rad/s), {:.4e} A/rad",
         r.scenario,
         num(r.motion.feed_mm_s),
         r.control,
         r.feedback,
         num(r.kv_per_s),
         num(r.velocity_feedforward),
-        num(r.acceleration_feedforward)
+        num(r.acceleration_feedforward),
+        r.speed_kp,
+        r.speed_ki
     );
     let _ = writeln!(
         s,

@@ -324,6 +324,10 @@ pub struct MotionReport {
     pub feedback: crate::drive::servo::Feedback,
     /// Position-loop gain, 1/s.
     pub kv_per_s: f64,
+    /// The speed PI the motion ran with, A/(rad/s) and A/rad (the paper's,
+    /// or tuned by `--tune-ms`).
+    pub speed_kp: f64,
+    pub speed_ki: f64,
     pub velocity_feedforward: f64,
     pub acceleration_feedforward: f64,
     /// RMS and largest |commanded - actual carriage position| over the run, um.
@@ -364,6 +368,8 @@ pub fn motion_report(
         control: run.scenario.control,
         feedback: p.feedback,
         kv_per_s: p.kv_per_s,
+        speed_kp: model.control.speed.kp,
+        speed_ki: model.control.speed.ki,
         velocity_feedforward: p.velocity_feedforward,
         acceleration_feedforward: p.acceleration_feedforward,
         following_error_rms_um: s.following_error_rms_um,

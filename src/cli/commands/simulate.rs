@@ -24,6 +24,20 @@ const COUPLED_DURATION_S: f64 = 10.0;
 pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
     let dead_time = args.dead_time_v.filter(|v| *v > 0.0);
     let started = std::time::Instant::now();
+    let motion_scenario = matches!(
+        args.scenario,
+        Scenario::Move | Scenario::Reversal | Scenario::Sine
+    );
+    if !motion_scenario && (args.tune_ms.is_some() || args.position_ms.is_some()) {
+        return Err(CliError::Usage(format!(
+            "{}: only the motions (move, reversal, sine) tune their loops",
+            if args.tune_ms.is_some() {
+                "--tune-ms"
+            } else {
+                "--position-ms"
+            }
+        )));
+    }
     let (json, text, record) = match args.scenario {
         Scenario::MotorStep => {
             if args.model_json.is_some() {
@@ -217,13 +231,51 @@ fn motion(
     if let Some(kv) = args.kv_per_s {
         drive.position.kv_per_s = kv;
     }
-    let model = drive.model()?;
+    let mut model = drive.model()?;
     let base = CoupledScenario {
         mesh_error: !args.no_mesh_error,
         dead_time_v: args.dead_time_v.filter(|v| *v > 0.0),
         control: args.control.unwrap_or(Control::Sampled),
         ..CoupledScenario::paper()
     };
+    // Tuned for the drive that runs the motion: the speed PI on its own
+    // speed loop, then k_v on its position loop, both about the feed.
+    let op = feedopt::drive::frf::OperatingPoint::at_feed(
+        &model,
+        spec.feed_mm_s * 1e-3,
+        base.friction_n,
+    );
+    let tuning = |e: feedopt::tuning::TuneError| CliError::Usage(format!("tuning: {e}"));
+    if let Some(ms) = args.tune_ms {
+        let target = feedopt::tuning::TuneTarget {
+            ms,
+            plant: feedopt::tuning::PlantModel::Drive,
+            ..Default::default()
+        };
+        let tuned = feedopt::tuning::tune_drive_within(
+            &model,
+            &op,
+            base.control,
+            &target,
+            &feedopt::budget::Budget::unlimited(),
+        )
+        .map_err(tuning)?;
+        let mut gains = model.drive.gains;
+        gains.speed_kp = tuned.kp;
+        gains.speed_ki = tuned.ki;
+        model.set_gains(gains);
+    }
+    if let Some(ms) = args.position_ms {
+        let plant = feedopt::drive::frf::PositionLoopPlant::new(
+            &model,
+            &op,
+            base.control,
+            model.drive.position.feedback,
+        );
+        model.drive.position.kv_per_s = feedopt::tuning::position::tune_kv(&plant, ms)
+            .map_err(tuning)?
+            .kv_per_s;
+    }
     let run = simulate_motion(&model, &spec, &base, &feedopt::budget::Budget::unlimited())?;
     let wall_ms = started.elapsed().as_secs_f64() * 1e3;
     let report = motion_report(&model, &spec, &run, wall_ms);
