@@ -546,7 +546,9 @@ pub fn simulate_motor_step(
 /// motor under the digital cascade of `loops` (speed and current loops at
 /// their rates, one sample of computation delay, the quantised encoder and
 /// its filtered differenced speed), RK4 within each current period at the
-/// largest step <= the scenario's that divides it.
+/// largest step <= the scenario's that divides it, recorded every whole
+/// number of current periods nearest the scenario's record period (8 kHz
+/// for the paper's 10 kHz: the spectrum reads the record's own rate).
 pub fn simulate_motor_step_with(
     sys: &MotorAlone,
     s: &MotorStepScenario,

@@ -40,14 +40,14 @@ const FROM_RAD_S: f64 = 0.1;
 /// The scan before its refinement: twice the closed-form plants' working
 /// grid, 120 points a decade (1.9 % apart); the refinement then halves
 /// the spacing wherever the loop turns or changes fast (the drive-train
-/// mode, whose phase swings by 180 deg over about 2 zeta = 3 % of its
-/// frequency), so that 1 + L turns by well under half a turn between
+/// mode, whose phase swings by 180 deg over about 2 zeta of its frequency,
+/// a few per cent), so that 1 + L turns by well under half a turn between
 /// points everywhere.
 const SCAN_PER_DECADE: usize = POINTS_PER_DECADE * 2;
 
 /// Refinement of the scan: at most this turn of g and this change of
 /// ln |g| between neighbours, by at most this many halvings (1/16 of the
-/// even spacing, 0.06 %).
+/// even spacing, 0.12 %).
 const TURN_PER_POINT_RAD: f64 = 0.05;
 const GAIN_STEP: f64 = 0.05;
 const REFINE_LEVELS: usize = 4;
