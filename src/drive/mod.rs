@@ -7,18 +7,21 @@ pub mod frf;
 pub mod integrate;
 pub mod model;
 pub mod motion;
+pub mod motor_step;
 pub mod params;
 pub mod score;
 pub mod servo;
 pub mod simulate;
 
+pub use motor_step::{
+    simulate_motor_step, simulate_motor_step_with, MotorStepResult, MotorStepScenario,
+};
 pub use params::{DriveModel, FeedDrive, Mechanics};
 pub use score::{
     characteristic, score_coupled, score_coupled_baseline, score_range, score_trial,
     te_window_stats, CoupledScores,
 };
 pub use simulate::{
-    simulate_coupled, simulate_coupled_within, simulate_motion, simulate_motor_step,
-    simulate_motor_step_with, CoupledRun, CoupledScenario, Method, MotionRun, MotorStepResult,
-    MotorStepScenario, Record, SimError, MOTOR_SPEED_MAX_RAD_S,
+    simulate_coupled, simulate_coupled_within, simulate_motion, CoupledRun, CoupledScenario,
+    Method, MotionRun, Record, SimError, MOTOR_SPEED_MAX_RAD_S,
 };

@@ -87,15 +87,7 @@ impl MotorAlone {
         speed_ref_rad_s: f64,
         load_n_m: f64,
     ) -> MotorState {
-        let f = |x: &MotorState| self.derivative(x, speed_ref_rad_s, load_n_m);
-        let k1 = f(x);
-        let k2 = f(&x.axpy(0.5 * h, &k1));
-        let k3 = f(&x.axpy(0.5 * h, &k2));
-        let k4 = f(&x.axpy(h, &k3));
-        x.axpy(h / 6.0, &k1)
-            .axpy(h / 3.0, &k2)
-            .axpy(h / 3.0, &k3)
-            .axpy(h / 6.0, &k4)
+        rk4(x, h, |x| self.derivative(x, speed_ref_rad_s, load_n_m))
     }
 
     /// Time derivative of the motor alone under a voltage command held by
@@ -115,15 +107,7 @@ impl MotorAlone {
 
     /// [`Self::rk4_step`] under a held voltage command.
     pub fn rk4_held_step(&self, x: &MotorState, h: f64, command: Dq, load_n_m: f64) -> MotorState {
-        let f = |x: &MotorState| self.held_derivative(x, command, load_n_m);
-        let k1 = f(x);
-        let k2 = f(&x.axpy(0.5 * h, &k1));
-        let k3 = f(&x.axpy(0.5 * h, &k2));
-        let k4 = f(&x.axpy(h, &k3));
-        x.axpy(h / 6.0, &k1)
-            .axpy(h / 3.0, &k2)
-            .axpy(h / 3.0, &k3)
-            .axpy(h / 6.0, &k4)
+        rk4(x, h, |x| self.held_derivative(x, command, load_n_m))
     }
 
     /// Electrical input power at a state, W (for energy checks).
@@ -134,6 +118,19 @@ impl MotorAlone {
         self.motor
             .electrical_power_w(x.current, self.applied_voltage(x, out.voltage))
     }
+}
+
+/// One classical RK4 step of length `h` of x' = f(x).
+#[inline]
+fn rk4(x: &MotorState, h: f64, f: impl Fn(&MotorState) -> MotorState) -> MotorState {
+    let k1 = f(x);
+    let k2 = f(&x.axpy(0.5 * h, &k1));
+    let k3 = f(&x.axpy(0.5 * h, &k2));
+    let k4 = f(&x.axpy(h, &k3));
+    x.axpy(h / 6.0, &k1)
+        .axpy(h / 3.0, &k2)
+        .axpy(h / 3.0, &k3)
+        .axpy(h / 6.0, &k4)
 }
 
 impl MotorState {
