@@ -172,17 +172,6 @@ fn apply_servo(spec: &StudySpec, p: &Params, drive: &mut FeedDrive) -> Result<()
     Ok(())
 }
 
-/// The metrics of the linearised drive's frequency responses.
-const FRF_METRICS: &[&str] = &[
-    "bandwidth_hz",
-    "first_resonance_hz",
-    "compliance_peak_um_per_n",
-    "dynamic_stiffness_n_per_um",
-    "speed_crossover_hz",
-    "position_crossover_hz",
-    "position_phase_margin_deg",
-];
-
 /// Whether the study asks for a frequency-response metric (they cost a
 /// few tens of milliseconds, as much as a trial's run, so only then).
 fn wants_frf(spec: &StudySpec) -> bool {
@@ -190,7 +179,7 @@ fn wants_frf(spec: &StudySpec) -> bool {
         .iter()
         .map(|o| o.metric.as_str())
         .chain(spec.constraints.iter().map(|c| c.metric.as_str()))
-        .any(|m| FRF_METRICS.contains(&m))
+        .any(|m| super::space::FRF_METRICS.contains(&m))
 }
 
 /// The frequency responses at the trial's feed (1 Hz to 2 kHz, 20 points

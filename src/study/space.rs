@@ -243,8 +243,8 @@ pub const PARAMETERS: &[&str] = &[
     "position_feedback",
 ];
 
-/// Metrics a trial reports (objectives and constraints must name one).
-pub const METRICS: &[&str] = &[
+/// The metrics of every trial (its run, scores, tolerances and gains).
+const TRIAL_METRICS: [&str; 19] = [
     "te_rms_um",
     "te_pp_um",
     "te_mean_um",
@@ -264,6 +264,11 @@ pub const METRICS: &[&str] = &[
     "cost",
     "wall_ms",
     "kv_per_s",
+];
+
+/// The metrics of the linearised drive's frequency responses, which a
+/// trial computes only when an objective or constraint names one.
+pub const FRF_METRICS: [&str; 7] = [
     "bandwidth_hz",
     "first_resonance_hz",
     "compliance_peak_um_per_n",
@@ -272,6 +277,27 @@ pub const METRICS: &[&str] = &[
     "position_crossover_hz",
     "position_phase_margin_deg",
 ];
+
+/// Metrics a trial reports (objectives and constraints must name one):
+/// the trial's, then the frequency responses'.
+pub const METRICS: &[&str] =
+    &concat_names::<{ TRIAL_METRICS.len() + FRF_METRICS.len() }>(&TRIAL_METRICS, &FRF_METRICS);
+
+/// Two lists of names as one array of `N` = their lengths' sum (a const
+/// fn, so that each name is written once).
+const fn concat_names<const N: usize>(a: &[&'static str], b: &[&'static str]) -> [&'static str; N] {
+    let mut out = [""; N];
+    let mut k = 0;
+    while k < a.len() {
+        out[k] = a[k];
+        k += 1;
+    }
+    while k < N {
+        out[k] = b[k - a.len()];
+        k += 1;
+    }
+    out
+}
 
 /// Hard limits a study may ask for: trials, and simulated seconds per
 /// trial (a budget on top of the scenario's own range).
