@@ -378,6 +378,23 @@ fn motions_tune_their_loops_for_the_drive_that_runs_them() {
         spike(&ms2),
         ms2["kv_per_s"]
     );
+    // The friction's flip, dT = 2 F_c r / i at the motor, is taken out by
+    // the speed integrator, whose integrated error is dT / (K_t k_i): with
+    // the paper's k_i that is the spike's size (the position loop's
+    // correction and the proportional term take a little off).
+    let drive = feedopt::drive::FeedDrive::paper();
+    let r_m = drive.gear.geometry().pitch_radius_m;
+    let dt_n_m = 2.0 * 313.6 * r_m / drive.mechanics.ratio;
+    let integral_um = |ki: f64| {
+        dt_n_m / (drive.motor.torque_constant_n_m_per_a() * ki) * r_m / drive.mechanics.ratio * 1e6
+    };
+    eprintln!(
+        "dT / (K_t k_i) at the carriage: {:.1} um for the paper's k_i",
+        integral_um(1.3)
+    );
+    assert!((spike(&paper) / integral_um(1.3) - 1.0).abs() < 0.1);
+    // A k_i 4.2 times larger scales that part by 1 / 4.2 = 0.24; half is
+    // the bound with the proportional term's share left to it.
     assert!(ms2["speed_ki"].as_f64().unwrap() > 2.0 * 1.3);
     assert!(spike(&ms2) < 0.5 * spike(&paper));
     let kv = ms2["kv_per_s"].as_f64().unwrap();
