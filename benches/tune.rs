@@ -10,6 +10,7 @@ use feedopt::tuning::{tune, PlantModel, TuneTarget};
 use std::time::Instant;
 
 fn main() {
+    drive_scan_both_ways();
     let drive = FeedDrive::paper();
     for plant in [PlantModel::Rigid, PlantModel::TwoMass, PlantModel::Drive] {
         for (ms, delay_us) in [(1.4, 0.0), (2.0, 0.0), (1.4, 250.0), (2.0, 250.0)] {
@@ -45,5 +46,42 @@ fn main() {
                 t.qp_solves
             );
         }
+    }
+}
+
+/// The drive plant's scan (its frequency points, refinement and current-loop
+/// check), built with the structured solve and with the dense 17 x 17 LU it
+/// replaced, in the same run, and the gains each tunes to.
+fn drive_scan_both_ways() {
+    use feedopt::drive::frf::OperatingPoint;
+    use feedopt::drive::servo::Control;
+    use feedopt::tuning::{tune_plant, DriveLoop};
+    let model = FeedDrive::paper().model().expect("the paper drive builds");
+    let op = OperatingPoint::at_feed(&model, 0.05, 313.6);
+    let target = TuneTarget {
+        ms: 1.4,
+        plant: PlantModel::Drive,
+        ..TuneTarget::default()
+    };
+    for (name, dense) in [("structured", false), ("dense LU", true)] {
+        let mut walls = Vec::new();
+        let mut plant = None;
+        for _ in 0..21 {
+            let t0 = Instant::now();
+            let p = if dense {
+                DriveLoop::new_dense_reference(&model, &op, Control::Sampled, 0.0)
+            } else {
+                DriveLoop::new(&model, &op, Control::Sampled, 0.0)
+            }
+            .expect("the paper drive's current loop is stable");
+            walls.push(t0.elapsed().as_secs_f64() * 1e3);
+            plant = Some(p);
+        }
+        walls.sort_by(|a, b| a.total_cmp(b));
+        let t = tune_plant(&plant.unwrap(), &target).expect("tunable");
+        println!(
+            "drive plant's scan, sampled, solved {name}: {:.2} ms (median of 21); tuned kp {:.6e} ki {:.6e} M_s {:.6}",
+            walls[10], t.kp, t.ki, t.margins.ms
+        );
     }
 }

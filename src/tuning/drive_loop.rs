@@ -72,7 +72,27 @@ impl DriveLoop {
         control: Control,
         delay_s: f64,
     ) -> Result<Self, TuneError> {
-        let plant = SpeedLoopPlant::new(model, op, control);
+        Self::of_plant(model, SpeedLoopPlant::new(model, op, control), delay_s)
+    }
+
+    /// [`Self::new`] with every frequency solved by the dense LU the
+    /// structured solve replaced (for the tune bench to print beside it).
+    #[doc(hidden)]
+    pub fn new_dense_reference(
+        model: &DriveModel,
+        op: &OperatingPoint,
+        control: Control,
+        delay_s: f64,
+    ) -> Result<Self, TuneError> {
+        let plant = SpeedLoopPlant::new(model, op, control).with_dense_solve();
+        Self::of_plant(model, plant, delay_s)
+    }
+
+    fn of_plant(
+        model: &DriveModel,
+        plant: SpeedLoopPlant,
+        delay_s: f64,
+    ) -> Result<Self, TuneError> {
         let current = plant.current_loop_margins();
         if let (Some(fc), Some(pm)) = (current.crossover_hz, current.phase_margin_deg) {
             if pm <= 0.0 {

@@ -19,7 +19,7 @@
 //! which is why k_i is the figure of merit.
 
 use super::margins::{analyse_loop, golden_max, sensitivity, Margins, Point, SpeedLoop};
-use super::response::{PlantModel, SpeedPlant};
+use super::response::PlantModel;
 use crate::budget::Budget;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
@@ -159,8 +159,8 @@ const PROXIMAL: f64 = 1e-3;
 /// to M_s at the current gains (|S| ~ 1 wherever the loop gain is small).
 const ACTIVE_FRACTION: f64 = 0.5;
 
-/// Tune the speed PI of a plant.
-pub fn tune_plant(plant: &SpeedPlant, target: &TuneTarget) -> Result<TunedGains, TuneError> {
+/// Tune the speed PI of a plant (a closed-form one or the drive's own loop).
+pub fn tune_plant(plant: &impl SpeedLoop, target: &TuneTarget) -> Result<TunedGains, TuneError> {
     tune_plant_within(plant, target, &Budget::unlimited())
 }
 
@@ -388,6 +388,7 @@ mod tests {
     use crate::drive::FeedDrive;
     use crate::tuning::entry::tune;
     use crate::tuning::margins::{analyse, frequency_range, log_grid};
+    use crate::tuning::response::SpeedPlant;
 
     /// A trial stores the tuner's own margins when the tuning plant is the
     /// rigid one with b = 1 instead of scanning again: they are the scan of

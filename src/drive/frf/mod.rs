@@ -40,7 +40,8 @@
 //! k_p + k_i / (j w) and omega_hat is the true motor speed.
 //!
 //! At each frequency the plant's 13 states and the four controller outputs
-//! (omega*, i_q*, u_d, u_q) solve one 17 x 17 complex linear system. A loop
+//! (omega*, i_q*, u_d, u_q) solve one 17 x 17 complex linear system (through
+//! the plant's resolvent and a 4 x 4 Schur complement: [`resolvent`]). A loop
 //! is broken at its controller's output: the output is replaced by an
 //! injected phasor v, the outer loops are open (their outputs held at 0),
 //! the inner ones closed, and L = -(what the controller would output) / v.
@@ -57,10 +58,12 @@ use std::f64::consts::TAU;
 
 mod blocks;
 mod plant;
+mod resolvent;
 mod scan;
 
 use blocks::*;
 use plant::*;
+use resolvent::{solve_structured, Resolvent};
 use scan::*;
 
 type Cx = Complex<f64>;
@@ -217,6 +220,11 @@ pub fn log_frequencies(from_hz: f64, to_hz: f64, per_decade: usize) -> Vec<f64> 
 #[derive(Debug, Clone)]
 struct Linearised {
     plant: LinearisedPlant,
+    /// The plant's A reduced once for the solves at every frequency.
+    resolvent: Resolvent,
+    /// Solve by a dense 17 x 17 LU instead (the method the resolvent
+    /// replaced, kept for the tune bench to print beside it).
+    dense: bool,
     controller: Controller,
     position: PositionGains,
 }
@@ -237,6 +245,8 @@ impl Linearised {
         let p = &model.drive.position;
         Self {
             controller: Controller::of(model, control),
+            resolvent: Resolvent::new(&plant.a),
+            dense: false,
             position: PositionGains {
                 kv_per_s: p.kv_per_s,
                 velocity_ff: p.velocity_feedforward,
@@ -288,6 +298,15 @@ impl Linearised {
         m
     }
 
+    /// M z = rhs at w for a system of [`Self::system`] (NaN where it is
+    /// singular, e.g. at w = 0).
+    fn solve(&self, w: f64, m: System, rhs: Unknowns) -> Unknowns {
+        if self.dense {
+            return solve_dense(m, rhs);
+        }
+        solve_structured(&self.resolvent, w, &m, &rhs)
+    }
+
     fn carriage(&self, z: &Unknowns) -> Cx {
         (0..STATES).map(|j| z[j] * self.plant.carriage[j]).sum()
     }
@@ -302,7 +321,7 @@ impl Linearised {
         rhs[sig::OMEGA_CMD] = p.rad_per_m * (Cx::new(p.kv_per_s, 0.0) + jw * p.velocity_ff);
         rhs[sig::IQ_REF] =
             b.speed_ref_hold * (p.acceleration_ff * p.accel_current_a_s2 * p.rad_per_m) * jw * jw;
-        let z = solve(self.system(w, &b, Loop::Position), rhs);
+        let z = self.solve(w, self.system(w, &b, Loop::Position), rhs);
         self.carriage(&z)
     }
 
@@ -311,7 +330,7 @@ impl Linearised {
         let b = self.controller.blocks(w);
         let mut rhs = Unknowns::zeros();
         rhs[sig::OMEGA_CMD] = Cx::new(1.0, 0.0);
-        solve(self.system(w, &b, Loop::Speed), rhs)[ix::OMEGA_M]
+        self.solve(w, self.system(w, &b, Loop::Speed), rhs)[ix::OMEGA_M]
     }
 
     /// Force on the carriage (+x) -> carriage displacement, m/N.
@@ -321,7 +340,7 @@ impl Linearised {
         for i in 0..STATES {
             rhs[i] = Cx::new(self.plant.b_force[i], 0.0);
         }
-        let z = solve(self.system(w, &b, Loop::Position), rhs);
+        let z = self.solve(w, self.system(w, &b, Loop::Position), rhs);
         self.carriage(&z)
     }
 
@@ -335,7 +354,7 @@ impl Linearised {
         m[(s, s)] = Cx::new(1.0, 0.0);
         let mut rhs = Unknowns::zeros();
         rhs[s] = Cx::new(1.0, 0.0);
-        let z = solve(m, rhs);
+        let z = self.solve(w, m, rhs);
         (0..UNKNOWNS)
             .filter(|&j| j != s)
             .map(|j| row[j] * z[j])
@@ -343,8 +362,9 @@ impl Linearised {
     }
 }
 
-/// M z = rhs by LU (NaN where M is singular, e.g. at w = 0).
-fn solve(m: System, rhs: Unknowns) -> Unknowns {
+/// M z = rhs by a dense LU (NaN where M is singular, e.g. at w = 0): the
+/// reference the structured solve is tested against and benched beside.
+fn solve_dense(m: System, rhs: Unknowns) -> Unknowns {
     m.lu()
         .solve(&rhs)
         .unwrap_or_else(|| Unknowns::repeat(Cx::new(f64::NAN, f64::NAN)))
@@ -447,6 +467,14 @@ impl SpeedLoopPlant {
         Self {
             lin: Linearised::new(&unit, op, control, Feedback::SemiClosed),
         }
+    }
+
+    /// The same plant solved at each frequency by the dense 17 x 17 LU the
+    /// structured solve replaced (for the tune bench; same numbers to 1e-8).
+    #[doc(hidden)]
+    pub fn with_dense_solve(mut self) -> Self {
+        self.lin.dense = true;
+        self
     }
 
     /// g(j w): the loop at unit proportional gain, w in rad/s.
@@ -564,6 +592,49 @@ mod tests {
 
     fn paper_op(model: &DriveModel) -> OperatingPoint {
         OperatingPoint::at_feed(model, FEED_M_S, FRICTION_N)
+    }
+
+    /// The Hessenberg-and-Schur-complement solve is the dense LU's answer,
+    /// unknown by unknown to 1e-8 of itself (or of 1e-9 of the whole
+    /// answer, for the unknowns near zero): every loop broken, both controls and
+    /// feedbacks, 0.01 Hz to 20 kHz (past every loop's Nyquist frequency
+    /// and the 13.9 kHz mode), with the force on the carriage as the
+    /// right-hand side too.
+    #[test]
+    fn structured_solve_is_the_dense_lu() {
+        let mut worst: f64 = 0.0;
+        for feedback in [Feedback::SemiClosed, Feedback::FullClosed] {
+            let model = paper_model(feedback);
+            for control in [Control::Continuous, Control::Sampled] {
+                let lin = Linearised::new(&model, &paper_op(&model), control, feedback);
+                for hz in log_frequencies(0.01, 20_000.0, 15) {
+                    let w = TAU * hz;
+                    let b = lin.controller.blocks(w);
+                    for lp in Loop::ALL {
+                        let mut rhs = Unknowns::zeros();
+                        for i in 0..STATES {
+                            rhs[i] = Cx::new(lin.plant.b_force[i], 0.3 * i as f64);
+                        }
+                        rhs[sig::OMEGA_CMD] = Cx::new(1.0, -0.5);
+                        rhs[sig::IQ_REF] = Cx::new(0.2, 0.1);
+                        rhs[sig::U_Q] = Cx::new(-0.7, 0.0);
+                        let m = lin.system(w, &b, lp);
+                        let dense = solve_dense(m, rhs);
+                        let fast = lin.solve(w, m, rhs);
+                        let scale = dense.norm();
+                        for k in 0..UNKNOWNS {
+                            let err =
+                                (fast[k] - dense[k]).norm() / dense[k].norm().max(1e-9 * scale);
+                            worst = worst.max(err);
+                            // Measured: 1.9e-10 at worst (0.01 Hz, where
+                            // both solves meet the plant's free integrals).
+                            assert!(err < 1e-8, "{hz} Hz {lp:?} unknown {k}: {err:e}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(worst > 0.0, "the two solves are different arithmetic");
     }
 
     #[test]
