@@ -16,7 +16,6 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    sampled_step_phases();
     let model = FeedDrive::paper().model().unwrap();
     let mut continuous = CoupledScenario::paper();
     continuous.dead_time_v = Some(6.2);
@@ -79,56 +78,4 @@ fn main() {
             median(walls)
         );
     }
-}
-
-/// The sampled plant's ETD2 step alone (the paper drive at its 750.73 r/min
-/// against 313.6 N, a held voltage), ns: the meshing error's sines and
-/// cosines evaluated at both evaluations of every step (the method before),
-/// turned by angle addition and carried across steps (the default), and
-/// the step with no meshing error at all (the floor). Alternated, the
-/// fastest of 9 runs of 160 000 steps each.
-fn sampled_step_phases() {
-    use feedopt::drive::integrate::{Etd2Plant, PHASES_ANCHOR_EVERY};
-    use feedopt::drive::model::{Inputs, SpeedProfile, State};
-    use feedopt::motor::transforms::Dq;
-    let model = FeedDrive::paper().model().unwrap();
-    let h = 62.5e-6;
-    let etd = Etd2Plant::new(&model, h);
-    let n = 160_000;
-    let u = Dq { d: 0.0, q: 2.0 };
-    let names = ["evaluated", "carried", "no meshing error"];
-    let mut best = [f64::MAX; 3];
-    for _ in 0..9 {
-        for (v, best_v) in best.iter_mut().enumerate() {
-            let mut inputs = Inputs::quiet();
-            inputs.speed = SpeedProfile::constant(750.73 / 9.549_296_585_513_72).into();
-            inputs.friction_n = 313.6;
-            inputs.mesh_error = v != 2;
-            let mut y = State::zeros();
-            let mut carry = None;
-            let t0 = Instant::now();
-            for k in 0..n {
-                let t = k as f64 * h;
-                if k % PHASES_ANCHOR_EVERY == 0 {
-                    carry = None;
-                }
-                y = if v == 0 {
-                    etd.step_direct(&model, &y, t, &inputs, u)
-                } else {
-                    etd.step(&model, &y, t, &inputs, u, &mut carry)
-                };
-            }
-            *best_v = best_v.min(t0.elapsed().as_secs_f64() * 1e9 / n as f64);
-            std::hint::black_box(y);
-        }
-    }
-    let line: Vec<String> = names
-        .iter()
-        .zip(best)
-        .map(|(name, ns)| format!("{name} {ns:.1} ns"))
-        .collect();
-    println!(
-        "sampled plant step, meshing-error phases: {}",
-        line.join(", ")
-    );
 }

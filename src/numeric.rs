@@ -103,23 +103,6 @@ pub fn simpson(a: f64, b: f64, intervals: usize, mut f: impl FnMut(f64) -> f64) 
 /// Cody-Waite reduction by pi/2 with a three-part constant (33, 33 and 53
 /// bits: k * part is exact for |k| < 2^20), then Taylor polynomials on
 /// |r| <= pi/4 to r^17 and r^18, whose truncation error is below 1e-19.
-/// sin and cos of a small angle, |x| <= 0.05 rad, by their series to x^9
-/// and x^10: the first omitted terms are below 1e-22 there, so the result
-/// is the rounded value to an ulp (tested against the standard library).
-#[inline(always)]
-pub fn sin_cos_small(x: f64) -> (f64, f64) {
-    let x2 = x * x;
-    let s = x
-        * (1.0
-            + x2 * (-1.0 / 6.0
-                + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362_880.0)))));
-    let c = 1.0
-        + x2 * (-0.5
-            + x2 * (1.0 / 24.0
-                + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40_320.0 + x2 * (-1.0 / 3_628_800.0)))));
-    (s, c)
-}
-
 /// Agrees with the standard library to 1e-15 for |x| < 1e5 rad (tested);
 /// larger arguments fall back to it.
 #[inline]
@@ -558,18 +541,6 @@ mod tests {
                 p2[(0, 0)],
                 h * phi2
             );
-        }
-    }
-
-    #[test]
-    fn small_angle_sin_cos_is_the_rounded_value() {
-        for k in -500..=500 {
-            let x = 0.05 * k as f64 / 500.0;
-            let (s, c) = sin_cos_small(x);
-            let (s0, c0) = x.sin_cos();
-            // One ulp: 2^-52 of the value at most.
-            assert!((s - s0).abs() <= f64::EPSILON * s0.abs(), "{x}");
-            assert!((c - c0).abs() <= f64::EPSILON, "{x}");
         }
     }
 

@@ -24,22 +24,10 @@
 
 use super::model::{Inputs, Physics, State, STATES};
 use super::params::DriveModel;
-use crate::gear::excitation::ErrorPhases;
 use crate::numeric::phi_propagators;
 use nalgebra::{DMatrix, SMatrix};
 
 type Mat = SMatrix<f64, STATES, STATES>;
-
-/// A run's steps evaluate the meshing error's sines and cosines afresh
-/// every this many steps and turn them by angle addition in between (each
-/// evaluation from the last: see
-/// [`crate::gear::excitation::MeshingError::phases_near`]), so that their
-/// rounding, a few ulps an addition, grows to at most about 1e-14 of them
-/// before it is reset. Measured on the 2-core Xeon (`cargo bench --bench
-/// servo`, the same run): a sampled step of the paper drive 301 ns with the
-/// phases evaluated at both evaluations (four sin_cos), 230 ns carried,
-/// 191 ns with no meshing error at all.
-pub const PHASES_ANCHOR_EVERY: usize = 32;
 
 /// Exponential integrator with its propagators for one step size.
 #[derive(Debug, Clone)]
@@ -103,28 +91,9 @@ impl Etd2 {
         inputs: &Inputs,
         physics: Physics,
     ) -> State {
-        self.step_carried(model, x, t, inputs, physics, &mut None)
-    }
-
-    /// One step whose meshing-error sines and cosines are turned, by angle
-    /// addition, from the `carry`'s (those of the last evaluation, at a
-    /// nearby pinion angle; None: evaluated), and leaves its stage's there
-    /// for the next step. See [`PHASES_ANCHOR_EVERY`].
-    #[inline]
-    pub fn step_carried(
-        &self,
-        model: &DriveModel,
-        x: &State,
-        t: f64,
-        inputs: &Inputs,
-        physics: Physics,
-        carry: &mut Option<ErrorPhases>,
-    ) -> State {
-        let (f0, phases) = model.derivative_near(x, t, inputs, physics, carry.as_ref());
+        let f0 = model.derivative(x, t, inputs, physics);
         let a = x + self.p1 * f0;
-        let (f1, stage) =
-            model.derivative_near(&a, t + self.step_s, inputs, physics, phases.as_ref());
-        *carry = stage;
+        let f1 = model.derivative(&a, t + self.step_s, inputs, physics);
         x + self.m0 * f0 + self.p2 * f1
     }
 }
@@ -159,11 +128,9 @@ impl Etd2Plant {
         }
     }
 
-    /// [`Self::step`] with every evaluation's meshing-error phases
-    /// evaluated afresh (the method before the carry, kept for the servo
-    /// bench to time beside it).
-    #[doc(hidden)]
-    pub fn step_direct(
+    /// One step with the controller's held voltage `u`.
+    #[inline]
+    pub fn step(
         &self,
         model: &DriveModel,
         x: &State,
@@ -184,39 +151,6 @@ impl Etd2Plant {
         let f0 = gather(&model.derivative(x, t, inputs, physics));
         let a = scatter(&(x0 + self.p1 * f0));
         let f1 = gather(&model.derivative(&a, t + self.step_s, inputs, physics));
-        scatter(&(x0 + self.m0 * f0 + self.p2 * f1))
-    }
-
-    /// One step with the controller's held voltage `u`, the meshing error's
-    /// phases carried as in [`Etd2::step_carried`].
-    #[inline]
-    pub fn step(
-        &self,
-        model: &DriveModel,
-        x: &State,
-        t: f64,
-        inputs: &Inputs,
-        u: crate::motor::transforms::Dq,
-        carry: &mut Option<ErrorPhases>,
-    ) -> State {
-        let physics = Physics::Held(u);
-        let gather = |v: &State| PlantVec::from_fn(|i, _| v[PLANT[i]]);
-        let scatter = |v: &PlantVec| {
-            let mut out = State::zeros();
-            for (i, &k) in PLANT.iter().enumerate() {
-                out[k] = v[i];
-            }
-            out
-        };
-        let x0 = gather(x);
-        // As in Etd2::step_carried: the meshing-error phases by angle addition.
-        let (f0, phases) = model.derivative_near(x, t, inputs, physics, carry.as_ref());
-        let f0 = gather(&f0);
-        let a = scatter(&(x0 + self.p1 * f0));
-        let (f1, stage) =
-            model.derivative_near(&a, t + self.step_s, inputs, physics, phases.as_ref());
-        *carry = stage;
-        let f1 = gather(&f1);
         scatter(&(x0 + self.m0 * f0 + self.p2 * f1))
     }
 }
@@ -264,48 +198,4 @@ pub fn rk4(model: &DriveModel, x: &State, t: f64, h: f64, inputs: &Inputs) -> St
     let k3 = f(&(x + k2 * (0.5 * h)), t + 0.5 * h);
     let k4 = f(&(x + k3 * h), t + h);
     x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::drive::model::{ix, SpeedProfile};
-    use crate::drive::FeedDrive;
-    use crate::motor::transforms::Dq;
-
-    /// Carrying the meshing error's phases changes a run only by rounding:
-    /// 1.5 s of the paper drive from rest at its speed (24 000 sampled
-    /// steps, the mesh term turned through 71 rad), held voltage, against
-    /// every phase evaluated afresh: the mesh deflection, which the meshing
-    /// error drives, and every other state agree to 1e-9 of their range.
-    #[test]
-    fn carried_phases_change_a_run_by_rounding_only() {
-        let model = FeedDrive::paper().model().unwrap();
-        let mut inputs = Inputs::quiet();
-        inputs.speed = SpeedProfile::constant(78.6).into();
-        inputs.friction_n = 313.6;
-        inputs.mesh_error = true;
-        let h = 62.5e-6;
-        let etd = Etd2Plant::new(&model, h);
-        let u = Dq { d: 0.0, q: 1.5 };
-        let (mut carried, mut direct) = (State::zeros(), State::zeros());
-        let mut carry = None;
-        let mut range = State::zeros();
-        for k in 0..24_000 {
-            let t = k as f64 * h;
-            if k % PHASES_ANCHOR_EVERY == 0 {
-                carry = None;
-            }
-            carried = etd.step(&model, &carried, t, &inputs, u, &mut carry);
-            direct = etd.step_direct(&model, &direct, t, &inputs, u);
-            range = range.zip_map(&direct, |r, v| r.max(v.abs()));
-        }
-        assert!(carry.is_some(), "the meshing error is on, so phases are carried");
-        assert!(range[ix::MESH] > 1e-6, "the mesh deflects: {:e}", range[ix::MESH]);
-        for i in 0..STATES {
-            let diff = (carried[i] - direct[i]).abs();
-            assert!(diff <= 1e-9 * range[i], "state {i}: {diff:e} of {:e}", range[i]);
-        }
-        assert_ne!(carried, direct, "the two are different arithmetic");
-    }
 }

@@ -23,7 +23,6 @@
 use super::motion::Motion;
 use super::params::DriveModel;
 use super::servo::{Feedback, PositionLoop};
-use crate::gear::excitation::ErrorPhases;
 use crate::motor::transforms::Dq;
 use crate::motor::DeadTime;
 use nalgebra::SVector;
@@ -237,29 +236,12 @@ impl DriveModel {
     /// linear time-invariant part.
     #[inline(always)]
     pub fn derivative(&self, x: &State, t: f64, inputs: &Inputs, physics: Physics) -> State {
-        self.evaluate(x, t, inputs, physics, None).0
-    }
-
-    /// [`Self::derivative`] with the meshing error's sines and cosines
-    /// turned from those of a nearby state's (`near`, from the same step:
-    /// see [`crate::gear::excitation::MeshingError::phases_near`]) instead
-    /// of evaluated, and the ones it used (None without meshing error).
-    #[inline(always)]
-    pub fn derivative_near(
-        &self,
-        x: &State,
-        t: f64,
-        inputs: &Inputs,
-        physics: Physics,
-        near: Option<&ErrorPhases>,
-    ) -> (State, Option<ErrorPhases>) {
-        let (dx, _, phases) = self.evaluate(x, t, inputs, physics, near);
-        (dx, phases)
+        self.evaluate(x, t, inputs, physics).0
     }
 
     /// Physical outputs at a state.
     pub fn observe(&self, x: &State, t: f64, inputs: &Inputs) -> Observed {
-        self.evaluate(x, t, inputs, Physics::Full, None).1
+        self.evaluate(x, t, inputs, Physics::Full).1
     }
 
     /// Transmission error, load position and load acceleration only: what
@@ -283,14 +265,7 @@ impl DriveModel {
     }
 
     #[inline(always)]
-    fn evaluate(
-        &self,
-        x: &State,
-        t: f64,
-        inputs: &Inputs,
-        physics: Physics,
-        near: Option<&ErrorPhases>,
-    ) -> (State, Observed, Option<ErrorPhases>) {
+    fn evaluate(&self, x: &State, t: f64, inputs: &Inputs, physics: Physics) -> (State, Observed) {
         use ix::*;
         let full = matches!(physics, Physics::Full | Physics::Held(_));
         let d = &self.drive;
@@ -312,17 +287,10 @@ impl DriveModel {
         let v_l = v_g - x[SUPPORT_RATE];
 
         // Mesh: stiffness at the current phase, meshing error along the line of action.
-        let mut phases = None;
         let (k_n, e, e_rate) = if full {
             let phase = k.phase_per_rad * theta_g;
             let (e, slope) = if inputs.mesh_error {
-                let error = &self.meshing_error;
-                let at = match near {
-                    Some(p) => error.phases_near(theta_g, p),
-                    None => error.phases(theta_g),
-                };
-                phases = Some(at);
-                let (mut e, mut slope) = error.error_and_slope_at(&at);
+                let (mut e, mut slope) = self.meshing_error.error_and_slope(theta_g);
                 if let Some(rack) = &self.drive.rack {
                     // The contact has travelled r theta_g along the rack.
                     let (er, sr) = rack.error_and_slope(r * theta_g);
@@ -467,7 +435,7 @@ impl DriveModel {
             voltage: applied,
             mesh_stiffness_n_per_m: k_n,
         };
-        (dx, observed, phases)
+        (dx, observed)
     }
 
     /// The continuous position loop's speed command and current

@@ -11,8 +11,8 @@
 //! Deterministic: one thread per run, a fixed step, no data-dependent
 //! branching on timing; the same inputs give bit-identical outputs.
 
-use super::integrate::{rk4, Etd2, Etd2Plant, EtdAb2, PHASES_ANCHOR_EVERY};
-use super::model::{ix, Inputs, Physics, Profile, SpeedProfile, State};
+use super::integrate::{rk4, Etd2, Etd2Plant, EtdAb2};
+use super::model::{ix, Inputs, Profile, SpeedProfile, State};
 use super::motion::{following_scores, FollowingScores, Motion, MotionSpec};
 use super::params::DriveModel;
 use super::servo::{Command, Control, Digital, Measured, Plant};
@@ -301,20 +301,14 @@ pub fn simulate_coupled_within(
         Method::EtdAb2 { step_s } => Stepper::EtdAb2(Box::new(EtdAb2::new(model, step_s))),
         Method::Rk4 { .. } => Stepper::Rk4,
     };
-    let mut carry = None;
     run_steps(
         model,
         scenario,
         &inputs,
         h,
         budget,
-        |n, t, x| match &mut stepper {
-            Stepper::Etd2(e) => {
-                if n % PHASES_ANCHOR_EVERY == 0 {
-                    carry = None;
-                }
-                e.step_carried(model, x, t, &inputs, Physics::Full, &mut carry)
-            }
+        |_, t, x| match &mut stepper {
+            Stepper::Etd2(e) => e.step(model, x, t, &inputs),
             Stepper::EtdAb2(e) => e.step(model, x, t, &inputs),
             Stepper::Rk4 => rk4(model, x, t, h, &inputs),
         },
@@ -411,7 +405,6 @@ fn simulate_sampled(
     let h = digital.period_s();
     let etd = Etd2Plant::new(model, h);
     let r_over_i = model.pitch_radius_m * model.k.inv_ratio;
-    let mut carry = None;
     run_steps(model, scenario, &inputs, h, budget, |n, t, x| {
         let (omega_ref, theta_ref, alpha_ref) = inputs.speed.at3(t);
         let theta_m = theta_ref - x[ix::LAG];
@@ -432,10 +425,7 @@ fn simulate_sampled(
                 accel_rad_s2: alpha_ref,
             },
         );
-        if n % PHASES_ANCHOR_EVERY == 0 {
-            carry = None;
-        }
-        etd.step(model, x, t, &inputs, u, &mut carry)
+        etd.step(model, x, t, &inputs, u)
     })
 }
 
