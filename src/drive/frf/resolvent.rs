@@ -218,7 +218,9 @@ fn balance(b: &mut DMatrix<f64>) -> Vec<f64> {
                     r += b[(i, j)].abs();
                 }
             }
-            if c == 0.0 || r == 0.0 {
+            // Zero: nothing to balance; not finite (a broken design): the
+            // scaling below would never end.
+            if c == 0.0 || r == 0.0 || !(c + r).is_finite() {
                 continue;
             }
             let (mut f, s) = (1.0, c + r);
@@ -324,4 +326,22 @@ pub(super) fn solve_structured(res: &Resolvent, w: f64, m: &System, rhs: &Unknow
         z[STATES + b] = z_s[b];
     }
     z
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A plant with a non-finite entry (a broken design) is balanced and
+    /// reduced without hanging, and its solve answers NaN, not a number.
+    #[test]
+    fn a_broken_plant_ends_in_nan() {
+        let mut a = -Mat::identity();
+        a[(0, 1)] = f64::INFINITY;
+        a[(1, 0)] = 1.0;
+        let r = Resolvent::new(&a);
+        let mut v = [CxVect::from_element(Cx::new(1.0, 0.0))];
+        let solved = r.solve(1.0, &mut v);
+        assert!(!solved || v[0].iter().any(|x| !x.re.is_finite()));
+    }
 }
