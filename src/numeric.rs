@@ -217,7 +217,7 @@ pub fn expm(a: &DMatrix<f64>) -> DMatrix<f64> {
 
 /// Diagonal balancing (Parlett and Reinsch): D with powers of two such that
 /// D^-1 A D has comparable row and column norms. Returns the diagonal.
-fn balance(a: &DMatrix<f64>) -> Vec<f64> {
+pub(crate) fn balance(a: &DMatrix<f64>) -> Vec<f64> {
     let n = a.nrows();
     let mut d = vec![1.0; n];
     let mut b = a.clone();
@@ -231,7 +231,9 @@ fn balance(a: &DMatrix<f64>) -> Vec<f64> {
                     r += b[(i, j)].abs();
                 }
             }
-            if c == 0.0 || r == 0.0 {
+            // Zero: nothing to balance; not finite (a broken design): the
+            // scaling below would never end.
+            if c == 0.0 || r == 0.0 || !(c + r).is_finite() {
                 continue;
             }
             let mut f = 1.0;

@@ -56,8 +56,9 @@ impl Resolvent {
         }
         let core: Vec<usize> = rest.iter().copied().filter(|i| !last.contains(i)).collect();
         let nc = core.len();
-        let mut b = DMatrix::from_fn(nc, nc, |i, j| a[(core[i], core[j])]);
-        let d = balance(&mut b);
+        let core_a = DMatrix::from_fn(nc, nc, |i, j| a[(core[i], core[j])]);
+        let d = crate::numeric::balance(&core_a);
+        let b = DMatrix::from_fn(nc, nc, |i, j| core_a[(i, j)] * d[j] / d[i]);
         let (q_core, h_core) = b.hessenberg().unpack();
         let (mut q, mut h, mut scale) = (
             [[0.0; STATES]; STATES],
@@ -198,55 +199,6 @@ impl Resolvent {
         }
         v.copy_from_slice(y);
         true
-    }
-}
-
-/// Balances `b` in place, D^{-1} b D with D a power of two per state, so
-/// that each state's row and column have about the same norm (Parlett and
-/// Reinsch 1969, as LAPACK's dgebal without its permutations); returns D.
-fn balance(b: &mut DMatrix<f64>) -> Vec<f64> {
-    let n = b.nrows();
-    let mut d = vec![1.0; n];
-    const RADIX: f64 = 2.0;
-    loop {
-        let mut converged = true;
-        for i in 0..n {
-            let (mut c, mut r) = (0.0, 0.0);
-            for j in 0..n {
-                if j != i {
-                    c += b[(j, i)].abs();
-                    r += b[(i, j)].abs();
-                }
-            }
-            // Zero: nothing to balance; not finite (a broken design): the
-            // scaling below would never end.
-            if c == 0.0 || r == 0.0 || !(c + r).is_finite() {
-                continue;
-            }
-            let (mut f, s) = (1.0, c + r);
-            let (mut c2, mut r2) = (c, r);
-            while c2 < r2 / RADIX {
-                f *= RADIX;
-                c2 *= RADIX;
-                r2 /= RADIX;
-            }
-            while c2 >= r2 * RADIX {
-                f /= RADIX;
-                c2 /= RADIX;
-                r2 *= RADIX;
-            }
-            if (c2 + r2) < 0.95 * s {
-                converged = false;
-                d[i] *= f;
-                for j in 0..n {
-                    b[(i, j)] /= f;
-                    b[(j, i)] *= f;
-                }
-            }
-        }
-        if converged {
-            return d;
-        }
     }
 }
 
