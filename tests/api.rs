@@ -661,7 +661,7 @@ async fn openapi_document_has_not_drifted_and_types_every_answer() {
             }
         }
     }
-    assert_eq!(operations, 17);
+    assert_eq!(operations, 18);
     // Every `$ref` resolves.
     let text = committed.as_str();
     for r in text.split("\"#/components/schemas/").skip(1) {

@@ -3,6 +3,7 @@
 //! parameter values, and the CSV export. Built from store rows; no I/O.
 
 use crate::store::{StudyRow, TrialRow};
+use crate::study::ranking::Ranking;
 use crate::study::{pareto, Metrics, StudySpec, StudyState, TrialState};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -106,6 +107,40 @@ impl Summary {
                 .count() as i64,
             best,
             pareto: front,
+            wall_s: 0.0,
+            db_s: 0.0,
+            sampler: sampler_label(spec),
+            stop_reason: row.stop_reason.clone(),
+        }
+    }
+}
+
+impl Summary {
+    /// The summary of a study ranked as it was written: the best trial
+    /// and the front from its ranking, the counts from the study row,
+    /// `trials` holding (at least) the ranking's best and front.
+    pub fn of_ranking(
+        row: &StudyRow,
+        spec: &StudySpec,
+        ranking: &Ranking,
+        trials: &[TrialRow],
+    ) -> Summary {
+        let best = ranking.best().and_then(|n| {
+            let t = trials.iter().find(|t| t.number == n)?;
+            Some(BestTrial {
+                number: n,
+                params: t.params.clone(),
+                metrics: t.metrics.clone().unwrap_or_default(),
+            })
+        });
+        Summary {
+            study_id: row.id,
+            state: row.state,
+            trials: row.trials_total,
+            completed: row.trials_done - row.trials_failed,
+            failed: row.trials_failed,
+            best,
+            pareto: ranking.front(),
             wall_s: 0.0,
             db_s: 0.0,
             sampler: sampler_label(spec),

@@ -15,6 +15,7 @@
 //! synchronous computation per core of the service's pool at a time.
 
 pub mod api;
+pub mod artifacts;
 pub mod comparisons;
 pub mod dashboard;
 pub mod error;

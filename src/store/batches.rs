@@ -163,7 +163,7 @@ impl Store {
                 self.stop(id, "the sampler suggested nothing".into()).await
             }
             Next::Batch(trials) => {
-                let encoded = encode_trials(&spec, &trials);
+                let encoded = encode_trials(&trials)?;
                 let first = created as i64;
                 let written: Result<(), StoreError> = with_pool!(self, pool => {
                     async {

@@ -130,18 +130,54 @@ pub struct TrialAttempts {
     pub attempts: i64,
 }
 
-/// The values of the trial parameters as stored, `{"name": {"value": v,
+/// The values of the trial parameters as stored: `{"name": v}`, or as
+/// releases before issue 17 stored them, `{"name": {"value": v,
 /// "distribution": ...}}`.
 pub(super) fn stored_params(text: &str) -> Result<Params, StoreError> {
     let map: std::collections::BTreeMap<String, StoredValue> = serde_json::from_str(text)?;
-    Ok(map.into_iter().map(|(k, v)| (k, v.value)).collect())
+    Ok(map.into_iter().map(|(k, v)| (k, v.0)).collect())
 }
 
-/// One stored parameter, of which only the value is read back (serde
-/// skips the distribution without building it).
-#[derive(serde::Deserialize)]
-struct StoredValue {
-    value: f64,
+/// One stored parameter value, bare or in its older object (whose
+/// distribution serde skips without building it).
+struct StoredValue(f64);
+
+impl<'de> serde::Deserialize<'de> for StoredValue {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = StoredValue;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number, or an object with a number \"value\"")
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<StoredValue, E> {
+                Ok(StoredValue(v))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<StoredValue, E> {
+                Ok(StoredValue(v as f64))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<StoredValue, E> {
+                Ok(StoredValue(v as f64))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut map: A,
+            ) -> Result<StoredValue, A::Error> {
+                let mut value = None;
+                while let Some(key) = map.next_key::<std::borrow::Cow<'de, str>>()? {
+                    if key == "value" {
+                        value = Some(map.next_value::<f64>()?);
+                    } else {
+                        map.next_value::<serde::de::IgnoredAny>()?;
+                    }
+                }
+                value
+                    .map(StoredValue)
+                    .ok_or_else(|| serde::de::Error::missing_field("value"))
+            }
+        }
+        d.deserialize_any(Visit)
+    }
 }
 
 /// A trial from `SELECT number, state, params, metrics, error, wall_ms`.
@@ -180,4 +216,21 @@ macro_rules! study_row {
             stop_reason: r.try_get(10)?,
         })
     }};
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameters_read_back_in_both_stored_forms() {
+        let older = r#"{"grade":{"value":5.0,"distribution":{"range":[4.0,9.0],"log":false,"int":true}},"helix_deg":{"value":15.49219797252101,"distribution":15.49219797252101},"teeth":{"distribution":30.0,"value":30}}"#;
+        let today = r#"{"grade":5.0,"helix_deg":15.49219797252101,"teeth":30}"#;
+        let a = stored_params(older).unwrap();
+        assert_eq!(a, stored_params(today).unwrap());
+        assert_eq!(a["helix_deg"].to_bits(), 15.49219797252101f64.to_bits());
+        assert_eq!(a["teeth"], 30.0);
+        assert!(stored_params(r#"{"grade":{"distribution":5}}"#).is_err());
+        assert!(stored_params(r#"{"grade":"five"}"#).is_err());
+    }
 }

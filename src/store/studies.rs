@@ -10,28 +10,12 @@ use sqlx::Row;
 /// oldest limit of 999).
 pub(super) const INSERT_CHUNK: usize = 240;
 
-/// Trials' parameters as stored: each value with its distribution.
-pub(super) fn encode_trials(spec: &StudySpec, trials: &[Params]) -> Vec<String> {
-    let distributions: std::collections::BTreeMap<&str, serde_json::Value> = spec
-        .parameters()
-        .into_iter()
-        .map(|(n, p)| (n, p.distribution()))
-        .collect();
-    trials
-        .iter()
-        .map(|params| {
-            let stored: serde_json::Map<String, serde_json::Value> = params
-                .iter()
-                .map(|(k, v)| {
-                    (
-                        k.clone(),
-                        serde_json::json!({ "value": v, "distribution": distributions.get(k.as_str()) }),
-                    )
-                })
-                .collect();
-            serde_json::Value::Object(stored).to_string()
-        })
-        .collect()
+/// Trials' parameters as stored: `{"name": value}`. The distributions are
+/// the spec's, stored once with it (releases before issue 17 stored each
+/// value with its distribution, `{"name": {"value": v, "distribution":
+/// ...}}`, 600 bytes a trial instead of 250; both read back).
+pub(super) fn encode_trials(trials: &[Params]) -> Result<Vec<String>, serde_json::Error> {
+    trials.iter().map(serde_json::to_string).collect()
 }
 
 /// Insert encoded trials WAITING, numbered from `first`, in `batch`.
@@ -80,7 +64,7 @@ impl Store {
         // Stored with today's defaults spelled out (sampled control), so a
         // later default never changes what this study runs.
         let spec = &spec.clone().with_stored_defaults();
-        let rows = encode_trials(spec, trials);
+        let rows = encode_trials(trials)?;
         let spec_json = serde_json::to_string(spec)?;
         let created = now();
         let adaptive = spec.sampler.kind.is_adaptive();
@@ -93,7 +77,7 @@ impl Store {
         with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
             let id: i64 = sqlx::query(
-                "INSERT INTO studies (name, spec, state, created_at, trials_total) VALUES ($1, $2, 'WAITING', $3, $4) RETURNING id",
+                "INSERT INTO studies (name, spec, state, created_at, trials_total, ranked) VALUES ($1, $2, 'WAITING', $3, $4, 1) RETURNING id",
             )
             .bind(&spec.name)
             .bind(&spec_json)

@@ -1,6 +1,7 @@
 //! The `trials` and `artifacts` tables: claiming trials, writing their
 //! outcomes exactly once, and reading them back (paged and sorted in SQL).
 
+use super::ranks::{open_ranking, write_ranking, Open};
 use super::rows::{now, stored_params, trial_state, Claimed, TrialAttempts, TrialRow};
 use super::{Backend, Store, StoreError};
 use crate::study::run::TrialOrders;
@@ -13,6 +14,26 @@ use sqlx::Row;
 pub struct StudyOutcomes {
     pub study_id: i64,
     pub outcomes: Vec<(i64, Outcome)>,
+}
+
+/// Write a trial's plot data (replacing any) inside `$tx`.
+macro_rules! insert_artifacts {
+    ($tx:expr, $trial:expr, $artifacts:expr) => {{
+        let a: &Artifacts = $artifacts;
+        sqlx::query(
+            "INSERT INTO artifacts (trial_id, te_peaks, accel_peaks, te_trace, te_spectrum, orders) VALUES ($1, $2, $3, $4, $5, $6)
+             ON CONFLICT (trial_id) DO UPDATE SET te_peaks = excluded.te_peaks, accel_peaks = excluded.accel_peaks,
+             te_trace = excluded.te_trace, te_spectrum = excluded.te_spectrum, orders = excluded.orders",
+        )
+        .bind($trial)
+        .bind(serde_json::to_string(&a.te_peaks)?)
+        .bind(serde_json::to_string(&a.accel_peaks)?)
+        .bind(serde_json::to_string(&a.te_trace)?)
+        .bind(serde_json::to_string(&a.te_spectrum)?)
+        .bind(serde_json::to_string(&a.orders)?)
+        .execute(&mut *$tx)
+        .await?;
+    }};
 }
 
 impl Store {
@@ -95,16 +116,7 @@ impl Store {
                     } => (
                         *study,
                         *number,
-                        Ok((
-                            serde_json::to_string(metrics)?,
-                            [
-                                serde_json::to_string(&artifacts.te_peaks)?,
-                                serde_json::to_string(&artifacts.accel_peaks)?,
-                                serde_json::to_string(&artifacts.te_trace)?,
-                                serde_json::to_string(&artifacts.te_spectrum)?,
-                                serde_json::to_string(&artifacts.orders)?,
-                            ],
-                        )),
+                        Ok((serde_json::to_string(metrics)?, metrics, artifacts)),
                         *wall_ms,
                     ),
                     Outcome::Failed { error, wall_ms } => {
@@ -114,17 +126,39 @@ impl Store {
                 encoded.push(e);
             }
         }
+        // The studies whose rankings this batch updates, in id order (on
+        // PostgreSQL each is locked in that order: no two writers deadlock).
+        let mut ranked_studies: Vec<i64> = batch
+            .iter()
+            .filter(|b| {
+                b.outcomes
+                    .iter()
+                    .any(|(_, o)| matches!(o, Outcome::Complete { .. }))
+            })
+            .map(|b| b.study_id)
+            .collect();
+        ranked_studies.sort_unstable();
+        ranked_studies.dedup();
+        let lock = match self.backend {
+            Backend::Sqlite(_) => "",
+            Backend::Postgres(_) => "FOR UPDATE",
+        };
         with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
+            let mut rankings: std::collections::BTreeMap<i64, Option<Open>> = Default::default();
+            for study in &ranked_studies {
+                let open = open_ranking!(tx, lock, *study);
+                rankings.insert(*study, open);
+            }
             let mut progress: std::collections::BTreeMap<i64, (i64, i64)> = Default::default();
             for (study, number, result, wall_ms) in &encoded {
                 let written = match result {
-                    Ok((metrics, artifacts)) => {
+                    Ok((metrics_json, metrics, artifacts)) => {
                         let trial: Option<i64> = sqlx::query(
                             "UPDATE trials SET state = 'COMPLETE', metrics = $1, error = NULL, wall_ms = $2, finished_at = $3
                              WHERE study_id = $4 AND number = $5 AND state = 'RUNNING' AND worker = $6 RETURNING id",
                         )
-                        .bind(metrics)
+                        .bind(metrics_json)
                         .bind(wall_ms)
                         .bind(&finished)
                         .bind(study)
@@ -135,19 +169,16 @@ impl Store {
                         .map(|r| r.try_get(0))
                         .transpose()?;
                         if let Some(trial) = trial {
-                            sqlx::query(
-                                "INSERT INTO artifacts (trial_id, te_peaks, accel_peaks, te_trace, te_spectrum, orders) VALUES ($1, $2, $3, $4, $5, $6)
-                                 ON CONFLICT (trial_id) DO UPDATE SET te_peaks = excluded.te_peaks, accel_peaks = excluded.accel_peaks,
-                                 te_trace = excluded.te_trace, te_spectrum = excluded.te_spectrum, orders = excluded.orders",
-                            )
-                            .bind(trial)
-                            .bind(&artifacts[0])
-                            .bind(&artifacts[1])
-                            .bind(&artifacts[2])
-                            .bind(&artifacts[3])
-                            .bind(&artifacts[4])
-                            .execute(&mut *tx)
-                            .await?;
+                            // A study ranked as it is written keeps the plot
+                            // data of the trials that lead (or of all, if
+                            // its spec says so); an older study keeps all.
+                            let keep = match rankings.get_mut(study) {
+                                Some(Some(open)) => open.offer(*number, metrics),
+                                _ => true,
+                            };
+                            if keep {
+                                insert_artifacts!(tx, trial, artifacts);
+                            }
                         }
                         trial.map(|_| (1, 0))
                     }
@@ -174,6 +205,11 @@ impl Store {
                     e.1 += f;
                 }
             }
+            for (study, open) in &rankings {
+                if let Some(open) = open {
+                    write_ranking!(tx, *study, open);
+                }
+            }
             let mut total = 0i64;
             for (study, (done, failed)) in &progress {
                 sqlx::query("UPDATE studies SET trials_done = trials_done + $1, trials_failed = trials_failed + $2 WHERE id = $3")
@@ -192,6 +228,34 @@ impl Store {
                 .await?;
             tx.commit().await?;
             Ok(total as u64)
+        })
+    }
+
+    /// Store a trial's plot data (a trial opened that had none: recomputed,
+    /// it is kept from then on). Returns false when the study has no such
+    /// trial.
+    pub async fn put_artifacts(
+        &self,
+        id: i64,
+        number: i64,
+        artifacts: &Artifacts,
+    ) -> Result<bool, StoreError> {
+        with_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            let trial: Option<i64> = sqlx::query(
+                "SELECT id FROM trials WHERE study_id = $1 AND number = $2 AND state = 'COMPLETE'",
+            )
+            .bind(id)
+            .bind(number)
+            .fetch_optional(&mut *tx)
+            .await?
+            .map(|r| r.try_get(0))
+            .transpose()?;
+            if let Some(trial) = trial {
+                insert_artifacts!(tx, trial, artifacts);
+            }
+            tx.commit().await?;
+            Ok(trial.is_some())
         })
     }
 
@@ -263,6 +327,36 @@ impl Store {
                 .await?;
             rows.iter().map(|r| trial_row!(r)).collect()
         })
+    }
+
+    /// The trials of study `id` with these numbers, by number (those that
+    /// do not exist are left out).
+    pub async fn trials_numbered(
+        &self,
+        id: i64,
+        numbers: &[i64],
+    ) -> Result<Vec<TrialRow>, StoreError> {
+        let mut numbers = numbers.to_vec();
+        numbers.sort_unstable();
+        numbers.dedup();
+        let mut out = Vec::with_capacity(numbers.len());
+        for chunk in numbers.chunks(super::studies::INSERT_CHUNK) {
+            let marks: Vec<String> = (0..chunk.len()).map(|i| format!("${}", i + 2)).collect();
+            let sql = format!(
+                "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 AND number IN ({}) ORDER BY number",
+                marks.join(", ")
+            );
+            with_pool!(self, pool => {
+                let mut q = sqlx::query(&sql).bind(id);
+                for n in chunk {
+                    q = q.bind(*n);
+                }
+                for r in q.fetch_all(pool).await? {
+                    out.push(trial_row!(&r)?);
+                }
+            });
+        }
+        Ok(out)
     }
 
     /// Claims per trial number (for audits: a trial run once has 1).

@@ -162,6 +162,7 @@ impl GradeComparisonSpec {
             constraints,
             sampler: SamplerSpec::grid(trials),
             grade_costs: self.grade_costs.clone(),
+            plot_data: Default::default(),
         };
         spec.validate()?;
         Ok(spec)

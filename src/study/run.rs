@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 pub type Metrics = BTreeMap<String, f64>;
 
 /// Plot data kept with each completed trial.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, utoipa::ToSchema)]
 pub struct Artifacts {
     pub te_peaks: Vec<Peak>,
     pub accel_peaks: Vec<Peak>,
@@ -34,7 +34,7 @@ pub struct Artifacts {
 
 /// The orders of a trial's three signals: transmission error (um), load
 /// acceleration (m/s^2), motor speed (r/min).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, utoipa::ToSchema)]
 pub struct TrialOrders {
     pub te: Vec<OrderLine>,
     pub accel: Vec<OrderLine>,

@@ -11,6 +11,7 @@
 
 pub use super::controller::{ControllerSpace, GainSpace, TuneSpec};
 pub use super::param::{Param, SpecError, MAX_CHOICES};
+use super::ranking::{PlotData, TOP_K_MAX};
 pub use super::scenario::ScenarioSpec;
 use crate::gear::{limits, Mate};
 use crate::range::{num, Range};
@@ -217,6 +218,10 @@ pub struct StudySpec {
     /// Cost per part for each grade ("6": 80.0); the `cost` metric.
     #[serde(default)]
     pub grade_costs: BTreeMap<String, f64>,
+    /// Which trials keep their plot data in the store (default: those
+    /// that lead; any other is recomputed when opened).
+    #[serde(default, skip_serializing_if = "PlotData::is_default")]
+    pub plot_data: PlotData,
 }
 
 /// The parameters a trial can have, by name: the gear's, then the
@@ -503,6 +508,13 @@ impl StudySpec {
         }
         let uses_cost = self.objectives.iter().any(|o| o.metric == "cost")
             || self.constraints.iter().any(|c| c.metric == "cost");
+        let k = self.plot_data.top_k;
+        if !(1..=TOP_K_MAX).contains(&k) {
+            return Err(err(
+                "plot_data.top_k",
+                format!("must be 1..={TOP_K_MAX}, not {k}"),
+            ));
+        }
         if uses_cost && self.grade_costs.is_empty() {
             return Err(err("grade_costs", "the cost metric needs grade costs"));
         }

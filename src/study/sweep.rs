@@ -12,6 +12,7 @@
 
 use super::controller::ControllerSpace;
 use super::param::{Param, SpecError};
+use super::ranking::{Keep, PlotData};
 use super::scenario::ScenarioSpec;
 use super::space::{Direction, GearSpace, Objective, SamplerSpec, StudySpec};
 use crate::analysis::{OrderLabel, OrderLine};
@@ -128,6 +129,11 @@ impl SweepSpec {
             constraints: Vec::new(),
             sampler: SamplerSpec::grid(self.feeds_mm_s.len()),
             grade_costs: BTreeMap::new(),
+            // The waterfall draws every feed's spectrum.
+            plot_data: PlotData {
+                keep: Keep::All,
+                ..PlotData::default()
+            },
         };
         spec.validate()?;
         Ok(spec)

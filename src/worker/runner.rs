@@ -120,10 +120,23 @@ pub async fn wait_for_study(
     Ok(summary)
 }
 
-/// The summary of a stored study: best trial and Pareto front of the completed ones.
+/// The summary of a stored study: best trial and Pareto front of the
+/// completed ones. A study ranked as it was written is read in the size of
+/// its ranking (its best, front and top k); an older one from all its
+/// trials.
 pub async fn summarise(store: &Store, id: i64) -> Result<Summary, StoreError> {
     let row = store.study(id).await?;
     let spec = row.spec()?;
-    let trials = store.trials(id).await?;
-    Ok(Summary::of(&row, &spec, &trials))
+    match store.ranking(id, &spec).await? {
+        Some(ranking) => {
+            let mut numbers = ranking.front();
+            numbers.extend(ranking.best());
+            let trials = store.trials_numbered(id, &numbers).await?;
+            Ok(Summary::of_ranking(&row, &spec, &ranking, &trials))
+        }
+        None => {
+            let trials = store.trials(id).await?;
+            Ok(Summary::of(&row, &spec, &trials))
+        }
+    }
 }

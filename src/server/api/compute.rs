@@ -152,7 +152,7 @@ impl Drop for CancelOnDrop {
 /// Run `work` on a blocking thread under a budget of `limit` from now,
 /// holding `slots` of the service's compute slots (waiting for them counts
 /// against the budget).
-async fn run_budgeted<T: Send + 'static>(
+pub(crate) async fn run_budgeted<T: Send + 'static>(
     state: &AppState,
     limit: Duration,
     slots: u32,

@@ -9,7 +9,7 @@ mod compute;
 mod ops;
 mod studies;
 
-pub(crate) use compute::frequency_responses_of;
+pub(crate) use compute::{frequency_responses_of, run_budgeted};
 pub use compute::{FrfRequest, SimulationRequest, TuneRequest};
 
 use super::error::{ApiError, ErrorBody};
@@ -75,6 +75,7 @@ where
         studies::get_study,
         studies::trials,
         studies::trials_csv,
+        studies::trial,
         studies::pareto,
         studies::sweep,
         studies::cancel,
@@ -128,6 +129,7 @@ pub fn router() -> Router<AppState> {
         .route("/v1/studies/{id}", get(studies::get_study))
         .route("/v1/studies/{id}/trials", get(studies::trials))
         .route("/v1/studies/{id}/trials.csv", get(studies::trials_csv))
+        .route("/v1/studies/{id}/trials/{number}", get(studies::trial))
         .route("/v1/studies/{id}/pareto", get(studies::pareto))
         .route("/v1/studies/{id}/sweep", get(studies::sweep))
         .route("/v1/studies/{id}/cancel", post(studies::cancel))

@@ -3,7 +3,7 @@
 //! cancel.
 
 use super::ApiJson;
-use crate::report::study::{self, trial_views, BestTrial, StudyView, Summary, TrialView};
+use crate::report::study::{self, trial_views, BestTrial, StudyView, TrialView};
 use crate::report::sweep::SweepReport;
 use crate::server::error::{path_id, responses, ApiError, ApiResult};
 use crate::server::pages::{page_body, PageKey};
@@ -147,8 +147,9 @@ pub(super) async fn get_study(
             stale.best
         }
         _ => {
-            let trials = state.store.trials(id).await?;
-            let best = Summary::of(&row, &spec, &trials).best;
+            let best = crate::worker::runner::summarise(&state.store, id)
+                .await?
+                .best;
             let entry = CachedBest {
                 key,
                 best: best.clone(),
@@ -293,6 +294,60 @@ pub(super) async fn trials_csv(
     Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response())
 }
 
+/// One trial with its plot data.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct TrialDetail {
+    #[serde(flatten)]
+    pub trial: TrialView,
+    /// The trial's TE trace and spectrum, labelled peaks and orders;
+    /// `null` unless the trial is done. A trial that did not lead when it
+    /// completed is recomputed on its first read (bit for bit what it
+    /// would have stored) and kept from then on.
+    pub artifacts: Option<crate::study::Artifacts>,
+    /// `stored` or `recomputed` (`null` without artifacts).
+    pub artifacts_source: Option<crate::server::artifacts::ArtifactsSource>,
+}
+
+#[utoipa::path(get, path = "/v1/studies/{id}/trials/{number}",
+    params(("id" = i64, Path, description = "study id", minimum = 1),
+           ("number" = i64, Path, description = "trial number", minimum = 0)),
+    responses((status = 200, description = "the trial with its plot data", body = TrialDetail), responses::ById))]
+pub(super) async fn trial(
+    State(state): State<AppState>,
+    Path((raw, raw_number)): Path<(String, String)>,
+) -> ApiResult<Json<TrialDetail>> {
+    let id = study_id(&raw)?;
+    let missing = || {
+        ApiError::not_found(format!(
+            "study {id} has no trial '{}'",
+            raw_number.chars().take(40).collect::<String>()
+        ))
+    };
+    let number = raw_number
+        .parse::<i64>()
+        .ok()
+        .filter(|n| *n >= 0)
+        .ok_or_else(missing)?;
+    state.store.study(id).await?;
+    let row = state
+        .store
+        .trials_numbered(id, &[number])
+        .await?
+        .into_iter()
+        .next()
+        .ok_or_else(missing)?;
+    let found = crate::server::artifacts::trial_artifacts(&state, id, number).await?;
+    let (artifacts, artifacts_source) = match found {
+        Some((a, s)) => (Some(a), Some(s)),
+        None => (None, None),
+    };
+    Ok(Json(TrialDetail {
+        trial: TrialView::from(&row),
+        artifacts,
+        artifacts_source,
+    }))
+}
+
 /// The non-dominated trials for the study's objectives.
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct ParetoFront {
@@ -310,15 +365,14 @@ pub(super) async fn pareto(
     let id = study_id(&raw)?;
     let row = state.store.study(id).await?;
     let spec = row.spec()?;
-    let trials = state.store.trials(id).await?;
-    let front = Summary::of(&row, &spec, &trials).pareto;
+    // A ranked study reads its front alone; an older one ranks its trials.
+    let front = crate::worker::runner::summarise(&state.store, id)
+        .await?
+        .pareto;
+    let trials = state.store.trials_numbered(id, &front).await?;
     Ok(Json(ParetoFront {
         objectives: spec.objectives,
-        trials: trials
-            .iter()
-            .filter(|t| front.contains(&t.number))
-            .map(TrialView::from)
-            .collect(),
+        trials: trials.iter().map(TrialView::from).collect(),
     }))
 }
 

@@ -30,7 +30,8 @@ pub async fn section(
         let Some(feed) = t.params.get("feed_mm_s").copied() else {
             continue;
         };
-        if let Some(a) = state.store.artifacts(id, t.number).await? {
+        if let Some((a, _)) = crate::server::artifacts::trial_artifacts(state, id, t.number).await?
+        {
             spectra.push((feed, a.te_spectrum));
         }
     }

@@ -127,10 +127,9 @@ pub async fn trial(
             ))
         })?;
     let row = state.store.study(id).await?;
-    let trials = state.store.trials(id).await?;
+    let trials = state.store.trials_numbered(id, &[number]).await?;
     let t = trials
-        .iter()
-        .find(|t| t.number == number)
+        .first()
         .ok_or_else(|| ApiError::not_found(format!("study {id} has no trial {number}")))?;
     let mut body = format!(
         "<p><a href=\"/studies/{id}\">study {id}: {}</a></p><h1>Trial {number}</h1><p>state <b>{}</b></p>",
@@ -153,7 +152,12 @@ pub async fn trial(
     if let Some(e) = &t.error {
         let _ = write!(body, "<p>error: {}</p>", esc(e));
     }
-    if let Some(a) = state.store.artifacts(id, number).await? {
+    // Stored, or recomputed now (a trial that did not lead) and kept.
+    if let Some((a, source)) = crate::server::artifacts::trial_artifacts(&state, id, number).await?
+    {
+        if source == crate::server::artifacts::ArtifactsSource::Recomputed {
+            body.push_str("<p class=\"note\">Plot data recomputed for this view from the trial's parameters (it did not lead when it completed); kept from now on.</p>");
+        }
         body.push_str(&trial_plots(&a));
         body.push_str("<h2>Orders of the transmission error</h2>");
         body.push_str(&orders_table(&a));

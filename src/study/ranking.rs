@@ -1,0 +1,392 @@
+//! A study's ranking kept as its trials complete, so that reading the best
+//! trial, the top k of each objective and the Pareto front costs the size
+//! of those sets, not of the study; and which trials keep their plot data
+//! (the rest are recomputed when someone opens them: a trial is a pure
+//! function of its spec and parameters, see [`super::run::evaluate`]).
+//!
+//! The ranking holds the trials that lead: the front (the non-dominated
+//! trials of the least-violating class, as [`super::pareto::pareto`]) and,
+//! for each objective, the `top_k` best by (violation, value, number), as
+//! [`super::pareto::best`] ranks the first. A trial offered is compared
+//! with the members alone: whatever beats a member beats every trial the
+//! member beats, so the members are all the history a new trial needs.
+//!
+//! Several writers (workers on one shared store) may each offer a trial
+//! against a ranking that misses the other's: then both may enter where
+//! one alone would. Membership is therefore a superset of the truth, never
+//! a subset: a trial leaves only when members that beat it are present.
+//! The readers ([`Ranking::best`], [`Ranking::front`], [`Ranking::top`])
+//! rank the members afresh, so a surplus member changes no answer.
+
+use super::pareto::{non_dominated, objectives, violation};
+use super::run::Metrics;
+use super::space::StudySpec;
+use serde::{Deserialize, Serialize};
+use std::cmp::Ordering;
+
+/// Which trials of a study keep their plot data (trace, spectrum, peaks,
+/// orders) in the store.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Keep {
+    /// The trials that lead when they complete (the best, the Pareto
+    /// front, the top k of each objective) and every trial opened; any
+    /// other is recomputed, bit for bit, when it is asked for.
+    #[default]
+    Leading,
+    /// Every completed trial.
+    All,
+}
+
+/// A spec's `plot_data`: `{"keep": "leading", "top_k": 10}` by default.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlotData {
+    #[serde(default)]
+    pub keep: Keep,
+    /// How many of the best trials of each objective lead, 1 to 1000.
+    #[serde(default = "default_top_k")]
+    #[schema(minimum = 1, maximum = 1000)]
+    pub top_k: u32,
+}
+
+fn default_top_k() -> u32 {
+    10
+}
+
+/// The largest `top_k` a spec may ask for.
+pub const TOP_K_MAX: u32 = 1000;
+
+impl Default for PlotData {
+    fn default() -> Self {
+        Self {
+            keep: Keep::Leading,
+            top_k: default_top_k(),
+        }
+    }
+}
+
+impl PlotData {
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+/// A trial of the ranking: its total constraint violation, its objective
+/// vector (each to be minimised, [`objectives`]), whether it is on the
+/// front and, bit j, whether it is among the top k of objective j.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Member {
+    pub number: i64,
+    pub violation: f64,
+    pub objectives: Vec<f64>,
+    pub front: bool,
+    pub leads: u64,
+}
+
+impl Member {
+    /// The order of [`super::pareto::best`] on objective `j`.
+    fn cmp_on(&self, other: &Member, j: usize) -> Ordering {
+        self.violation
+            .total_cmp(&other.violation)
+            .then(self.objectives[j].total_cmp(&other.objectives[j]))
+            .then(self.number.cmp(&other.number))
+    }
+
+    fn dominates(&self, other: &Member) -> bool {
+        let (a, b) = (&self.objectives, &other.objectives);
+        a.iter().zip(b).all(|(x, y)| x <= y) && a.iter().zip(b).any(|(x, y)| x < y)
+    }
+}
+
+/// What one offer changed: members to write (new or with new flags) and
+/// members that left (to delete).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Change {
+    pub upserts: Vec<Member>,
+    pub removed: Vec<i64>,
+}
+
+/// The leading trials of one study.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ranking {
+    top_k: usize,
+    objectives: usize,
+    members: Vec<Member>,
+}
+
+/// Objectives a ranking can track (one bit each in [`Member::leads`]).
+pub const MAX_OBJECTIVES: usize = 64;
+
+impl Ranking {
+    /// The ranking of a spec's study from its stored members.
+    pub fn new(spec: &StudySpec, members: Vec<Member>) -> Self {
+        Self {
+            top_k: spec.plot_data.top_k.max(1) as usize,
+            objectives: spec.objectives.len().min(MAX_OBJECTIVES),
+            members,
+        }
+    }
+
+    pub fn members(&self) -> &[Member] {
+        &self.members
+    }
+
+    /// Offer a completed trial's metrics; returns whether it entered (it
+    /// leads now) and what changed.
+    pub fn offer(&mut self, spec: &StudySpec, number: i64, metrics: &Metrics) -> (bool, Change) {
+        let mut objs = objectives(spec, metrics);
+        objs.truncate(self.objectives);
+        let new = Member {
+            number,
+            // + 0.0: an empty sum is -0.0, which total_cmp ranks below the
+            // 0.0 that a stored member's violation reads back as.
+            violation: violation(spec, metrics) + 0.0,
+            objectives: objs,
+            front: false,
+            leads: 0,
+        };
+        self.offer_member(new)
+    }
+
+    fn offer_member(&mut self, mut new: Member) -> (bool, Change) {
+        let before: Vec<(bool, u64)> = self.members.iter().map(|m| (m.front, m.leads)).collect();
+        // The front: the least-violating class, non-dominated within it
+        // (with one objective the best alone, which the top k hold).
+        let class = self
+            .members
+            .iter()
+            .filter(|m| m.front)
+            .map(|m| m.violation)
+            .fold(f64::INFINITY, f64::min);
+        let front_empty = !self.members.iter().any(|m| m.front);
+        let two_or_more = self.objectives >= 2;
+        if two_or_more && (front_empty || new.violation < class) {
+            self.members.iter_mut().for_each(|m| m.front = false);
+            new.front = true;
+        } else if two_or_more
+            && new.violation == class
+            && !self.members.iter().any(|m| m.front && m.dominates(&new))
+        {
+            for m in self.members.iter_mut().filter(|m| m.front) {
+                if new.dominates(m) {
+                    m.front = false;
+                }
+            }
+            new.front = true;
+        }
+        // The top k of each objective.
+        for j in 0..self.objectives {
+            let bit = 1u64 << j;
+            let mut leaders: Vec<usize> = (0..self.members.len())
+                .filter(|&i| self.members[i].leads & bit != 0)
+                .collect();
+            leaders.sort_by(|&a, &b| self.members[a].cmp_on(&self.members[b], j));
+            if leaders.len() < self.top_k {
+                new.leads |= bit;
+            } else if let Some(&worst) = leaders.get(self.top_k - 1) {
+                if new.cmp_on(&self.members[worst], j) == Ordering::Less {
+                    new.leads |= bit;
+                    // The k-th leaves (and any surplus beyond it).
+                    for &i in &leaders[self.top_k - 1..] {
+                        self.members[i].leads &= !bit;
+                    }
+                }
+            }
+        }
+        let entered = new.front || new.leads != 0;
+        let mut change = Change::default();
+        for (m, (front, leads)) in self.members.iter().zip(&before) {
+            if m.front != *front || m.leads != *leads {
+                if m.front || m.leads != 0 {
+                    change.upserts.push(m.clone());
+                } else {
+                    change.removed.push(m.number);
+                }
+            }
+        }
+        self.members.retain(|m| m.front || m.leads != 0);
+        if entered {
+            change.upserts.push(new.clone());
+            self.members.push(new);
+        }
+        (entered, change)
+    }
+
+    /// The best trial on the first objective (feasible first, then by
+    /// violation; ties by number), as [`super::pareto::best`].
+    pub fn best(&self) -> Option<i64> {
+        self.top(0).first().copied()
+    }
+
+    /// The top k of objective `j`, best first.
+    pub fn top(&self, j: usize) -> Vec<i64> {
+        let bit = 1u64 << j.min(MAX_OBJECTIVES - 1);
+        let mut leaders: Vec<&Member> =
+            self.members.iter().filter(|m| m.leads & bit != 0).collect();
+        leaders.sort_by(|a, b| a.cmp_on(b, j));
+        leaders.truncate(self.top_k);
+        leaders.iter().map(|m| m.number).collect()
+    }
+
+    /// The Pareto front (trial numbers, ascending), as
+    /// [`super::pareto::pareto`]; with one objective, the best alone (as
+    /// study summaries give it).
+    pub fn front(&self) -> Vec<i64> {
+        if self.objectives < 2 {
+            return self.best().into_iter().collect();
+        }
+        let flagged: Vec<&Member> = self.members.iter().filter(|m| m.front).collect();
+        let class = flagged
+            .iter()
+            .map(|m| m.violation)
+            .fold(f64::INFINITY, f64::min);
+        let pool: Vec<&Member> = flagged
+            .into_iter()
+            .filter(|m| m.violation == class)
+            .collect();
+        let points: Vec<Vec<f64>> = pool.iter().map(|m| m.objectives.clone()).collect();
+        let mut front: Vec<i64> = non_dominated(&points)
+            .into_iter()
+            .map(|i| pool[i].number)
+            .collect();
+        front.sort_unstable();
+        front
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::study::pareto;
+    use crate::study::sampler::Rng;
+
+    fn spec(objectives: &str, constraints: &str, top_k: u32) -> StudySpec {
+        serde_json::from_str(&format!(
+            r#"{{"name":"r","objectives":{objectives},"constraints":{constraints},
+                "sampler":{{"kind":"random","trials":1}},"plot_data":{{"top_k":{top_k}}}}}"#
+        ))
+        .unwrap()
+    }
+
+    /// Metrics on a coarse grid (ties and exact duplicates happen).
+    fn draw(rng: &mut Rng) -> Metrics {
+        let mut m = Metrics::new();
+        m.insert("te_rms_um".into(), (rng.uniform() * 12.0).floor());
+        m.insert("mesh_line_um".into(), (rng.uniform() * 12.0).floor());
+        m.insert("ms".into(), 1.0 + (rng.uniform() * 8.0).floor() * 0.1);
+        m
+    }
+
+    /// Offered one at a time, the ranking answers what the whole-study
+    /// ranking answers after every trial: best, front and each top k.
+    #[test]
+    fn incremental_ranking_is_the_whole_study_ranking() {
+        let two = r#"[{"metric":"te_rms_um","direction":"min"},{"metric":"mesh_line_um","direction":"max"}]"#;
+        let one = r#"[{"metric":"te_rms_um","direction":"min"}]"#;
+        // ms <= 1.35 holds for about 4 of 9 draws; <= 1.05 for 1 in 9, so
+        // the first trials are often all infeasible.
+        for (objectives, constraints, k) in [
+            (two, "[]", 3),
+            (two, r#"[{"metric":"ms","max":1.05}]"#, 5),
+            (one, r#"[{"metric":"ms","max":1.35}]"#, 1),
+            (one, "[]", 4),
+        ] {
+            let spec = spec(objectives, constraints, k);
+            let mut rng = Rng::new(11);
+            let mut ranking = Ranking::new(&spec, Vec::new());
+            let mut all: Vec<(i64, Metrics)> = Vec::new();
+            let mut kept = 0;
+            for number in 0..400 {
+                let m = draw(&mut rng);
+                let (entered, _) = ranking.offer(&spec, number, &m);
+                kept += entered as usize;
+                // Read back as the store does (SQLite keeps no -0.0).
+                let stored = ranking
+                    .members()
+                    .iter()
+                    .map(|m| Member {
+                        violation: m.violation.abs(),
+                        ..m.clone()
+                    })
+                    .collect();
+                ranking = Ranking::new(&spec, stored);
+                all.push((number, m));
+                assert_eq!(ranking.best(), pareto::best(&spec, &all), "trial {number}");
+                let front = if spec.objectives.len() >= 2 {
+                    pareto::pareto(&spec, &all)
+                } else {
+                    pareto::best(&spec, &all).into_iter().collect()
+                };
+                assert_eq!(ranking.front(), front, "trial {number}");
+                for j in 0..spec.objectives.len() {
+                    let mut sorted = all.clone();
+                    sorted.sort_by(|(na, a), (nb, b)| {
+                        pareto::violation(&spec, a)
+                            .total_cmp(&pareto::violation(&spec, b))
+                            .then(
+                                pareto::objectives(&spec, a)[j]
+                                    .total_cmp(&pareto::objectives(&spec, b)[j]),
+                            )
+                            .then(na.cmp(nb))
+                    });
+                    let top: Vec<i64> = sorted.iter().take(k as usize).map(|(n, _)| *n).collect();
+                    assert_eq!(ranking.top(j), top, "objective {j}, trial {number}");
+                }
+            }
+            // Only leaders stay: the members are the front and the top k.
+            let mut leading: Vec<i64> = ranking.front();
+            for j in 0..spec.objectives.len() {
+                leading.extend(ranking.top(j));
+            }
+            leading.sort_unstable();
+            leading.dedup();
+            let mut members: Vec<i64> = ranking.members().iter().map(|m| m.number).collect();
+            members.sort_unstable();
+            assert_eq!(members, leading);
+            // Of 400 random trials far fewer than all ever led.
+            assert!(kept < 200, "{kept} of 400 entered");
+        }
+    }
+
+    /// Two writers that each miss the other's trial keep a surplus, never
+    /// a loss: merged, the answers are the whole study's.
+    #[test]
+    fn a_stale_writer_leaves_a_surplus_and_the_same_answers() {
+        let spec = spec(
+            r#"[{"metric":"te_rms_um","direction":"min"},{"metric":"mesh_line_um","direction":"min"}]"#,
+            "[]",
+            2,
+        );
+        let mut rng = Rng::new(5);
+        let mut all = Vec::new();
+        let mut shared = Ranking::new(&spec, Vec::new());
+        for number in 0..200 {
+            let m = draw(&mut rng);
+            // Every third trial is offered against the ranking as it was
+            // two trials ago (another writer's two are not in it).
+            let mut view = shared.clone();
+            if number % 3 == 0 && number >= 2 {
+                view.members.retain(|m| m.number < number - 2);
+            }
+            let (_, change) = view.offer(&spec, number, &m);
+            // The store applies the change to the shared rows.
+            shared
+                .members
+                .retain(|x| !change.removed.contains(&x.number));
+            for u in change.upserts {
+                match shared.members.iter_mut().find(|x| x.number == u.number) {
+                    Some(x) => *x = u,
+                    None => shared.members.push(u),
+                }
+            }
+            all.push((number, m));
+            assert_eq!(
+                shared.front(),
+                pareto::pareto(&spec, &all),
+                "trial {number}"
+            );
+            assert_eq!(shared.best(), pareto::best(&spec, &all), "trial {number}");
+        }
+    }
+}
