@@ -186,3 +186,147 @@ fn plot_data_options_are_checked() {
     let s: StudySpec = serde_json::from_value(spec).unwrap();
     assert!(!serde_json::to_string(&s).unwrap().contains("plot_data"));
 }
+
+/// A study of 2 500 synthetic results (written through the store as a
+/// worker writes them, without simulating): its streamed exports, read in
+/// pages of 1 000, are what the whole study gives at once; pages read by
+/// number are the same at any offset; its ranking is the whole study's.
+#[test]
+fn exports_stream_in_pages_and_equal_the_whole_study() {
+    use feedopt::report::study::{trial_views, trials_csv};
+    use feedopt::store::StudyOutcomes;
+    use feedopt::study::{Metrics, Outcome};
+    let dir = TempDir::new("plot-data-export");
+    let url = dir.sqlite("export.db");
+    let rt = runtime();
+    let n = 2500usize;
+    let id = rt.block_on(async {
+        let store = Store::open(&url).await.unwrap();
+        let spec: StudySpec =
+            serde_json::from_str(&SpecBuilder::new(n).sampler("random").json()).unwrap();
+        let id = store.create_study(&spec, &sample(&spec)).await.unwrap();
+        loop {
+            let claimed = store.claim(Some(id), 300, "w").await.unwrap();
+            if claimed.is_empty() {
+                break;
+            }
+            let outcomes = claimed
+                .iter()
+                .map(|c| {
+                    let h = c.params["helix_deg"];
+                    let outcome = if c.number % 97 == 5 {
+                        Outcome::Failed {
+                            error: "synthetic \"failure\"".into(),
+                            wall_ms: 1.0,
+                        }
+                    } else {
+                        let mut m = Metrics::new();
+                        m.insert(
+                            "te_rms_um".into(),
+                            (h * 7.3).sin().abs() * 10.0 + c.params["grade"],
+                        );
+                        m.insert("cost".into(), 200.0 - 20.0 * c.params["grade"]);
+                        // A metric only some trials have: still a column.
+                        if c.number % 3 == 0 {
+                            m.insert("kv_per_s".into(), h);
+                        }
+                        Outcome::Complete {
+                            metrics: m,
+                            artifacts: Default::default(),
+                            wall_ms: 2.5,
+                        }
+                    };
+                    (c.number, outcome)
+                })
+                .collect();
+            let batch = [StudyOutcomes {
+                study_id: id,
+                outcomes,
+            }];
+            store.complete("w", &batch).await.unwrap();
+        }
+        store.finish_if_done(id).await.unwrap();
+        let trials = store.trials(id).await.unwrap();
+        assert_eq!(trials.len(), n);
+        let row = store.study(id).await.unwrap();
+        let whole = Summary::of(&row, &spec, &trials);
+        let ranked = runner::summarise(&store, id).await.unwrap();
+        assert_eq!((ranked.best, ranked.pareto), (whole.best, whole.pareto));
+        assert_eq!(
+            (ranked.completed, ranked.failed),
+            (whole.completed, whole.failed)
+        );
+        // Number-order pages at any offset, both directions.
+        for (offset, desc) in [
+            (0, false),
+            (999, false),
+            (2490, false),
+            (0, true),
+            (1234, true),
+            (2499, true),
+        ] {
+            let (total, page) = store.trials_page(id, offset, 20, None, desc).await.unwrap();
+            assert_eq!(total, n as i64);
+            let want: Vec<i64> = if desc {
+                (0..n as i64).rev().skip(offset).take(20).collect()
+            } else {
+                (0..n as i64).skip(offset).take(20).collect()
+            };
+            assert_eq!(page.iter().map(|t| t.number).collect::<Vec<_>>(), want);
+        }
+        let csv = trials_csv(&trial_views(&trials));
+        std::fs::write(dir.path().join("whole.csv"), csv).unwrap();
+        let json = serde_json::to_string_pretty(&trial_views(&trials)).unwrap() + "\n";
+        std::fs::write(dir.path().join("whole.json"), json).unwrap();
+        id
+    });
+    let whole_csv = std::fs::read_to_string(dir.path().join("whole.csv")).unwrap();
+    assert!(whole_csv.lines().next().unwrap().contains(",kv_per_s,"));
+    let export = |format: &str| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_feedopt"))
+            .args(["study", "export", &id.to_string(), "--db", &url, format])
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        String::from_utf8(out.stdout).unwrap()
+    };
+    assert_eq!(export("--csv"), whole_csv);
+    assert_eq!(
+        export("--json"),
+        std::fs::read_to_string(dir.path().join("whole.json")).unwrap()
+    );
+    let (mut server, addr, _) = spawn_serve(&["--db", &url, "--no-local-workers"], None);
+    let (code, _, body) = request(
+        &addr,
+        "GET",
+        &format!("/v1/studies/{id}/trials.csv"),
+        None,
+        &[],
+    );
+    let _ = server.kill();
+    let _ = server.wait();
+    assert_eq!(code, 200);
+    // Streamed: the body arrives chunked (HTTP/1.1 chunked transfer).
+    let body = dechunk(&body);
+    assert!(
+        body == whole_csv,
+        "the streamed CSV differs ({} against {} bytes)",
+        body.len(),
+        whole_csv.len()
+    );
+}
+
+/// The payload of an HTTP/1.1 chunked body.
+fn dechunk(body: &str) -> String {
+    let mut out = String::new();
+    let mut rest = body;
+    while let Some((size, tail)) = rest.split_once("\r\n") {
+        let n = usize::from_str_radix(size.trim(), 16).expect("a chunk size");
+        if n == 0 {
+            break;
+        }
+        out.push_str(&tail[..n]);
+        rest = &tail[n + 2..];
+    }
+    out
+}

@@ -227,8 +227,58 @@ impl From<&TrialRow> for TrialView {
     }
 }
 
-/// The trials as CSV: number, state, every parameter, every metric any
-/// trial has (sorted), wall time and error.
+/// The columns of a trials CSV: number, state, the parameters, the
+/// metrics, wall time and error.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CsvLayout {
+    pub params: Vec<String>,
+    /// Sorted.
+    pub metrics: Vec<String>,
+}
+
+impl CsvLayout {
+    /// The header line (with its newline).
+    pub fn header(&self) -> String {
+        format!(
+            "number,state,{},{},wall_ms,error\n",
+            self.params.join(","),
+            self.metrics.join(",")
+        )
+    }
+
+    /// One trial's line (with its newline).
+    pub fn row(&self, r: &TrialView, out: &mut String) {
+        let p: Vec<String> = self
+            .params
+            .iter()
+            .map(|k| r.params.get(k).map_or(String::new(), |v| v.to_string()))
+            .collect();
+        let m: Vec<String> = self
+            .metrics
+            .iter()
+            .map(|k| {
+                r.metrics
+                    .as_ref()
+                    .and_then(|m| m.get(k))
+                    .map_or(String::new(), |v| v.to_string())
+            })
+            .collect();
+        let err = r.error.as_deref().unwrap_or("").replace(['"', '\n'], " ");
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},\"{}\"",
+            r.number,
+            r.state,
+            p.join(","),
+            m.join(","),
+            r.wall_ms.map_or(String::new(), |v| format!("{v:.3}")),
+            err
+        );
+    }
+}
+
+/// The trials as CSV: number, state, every parameter (the first trial's),
+/// every metric any trial has (sorted), wall time and error.
 pub fn trials_csv(rows: &[TrialView]) -> String {
     let params: Vec<String> = rows
         .first()
@@ -240,38 +290,10 @@ pub fn trials_csv(rows: &[TrialView]) -> String {
         .collect();
     metrics.sort();
     metrics.dedup();
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "number,state,{},{},wall_ms,error",
-        params.join(","),
-        metrics.join(",")
-    );
+    let layout = CsvLayout { params, metrics };
+    let mut s = layout.header();
     for r in rows {
-        let p: Vec<String> = params
-            .iter()
-            .map(|k| r.params.get(k).map_or(String::new(), |v| v.to_string()))
-            .collect();
-        let m: Vec<String> = metrics
-            .iter()
-            .map(|k| {
-                r.metrics
-                    .as_ref()
-                    .and_then(|m| m.get(k))
-                    .map_or(String::new(), |v| v.to_string())
-            })
-            .collect();
-        let err = r.error.as_deref().unwrap_or("").replace(['"', '\n'], " ");
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},\"{}\"",
-            r.number,
-            r.state,
-            p.join(","),
-            m.join(","),
-            r.wall_ms.map_or(String::new(), |v| format!("{v:.3}")),
-            err
-        );
+        layout.row(r, &mut s);
     }
     s
 }

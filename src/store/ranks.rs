@@ -14,7 +14,7 @@ pub(super) fn encode_objectives(objectives: &[f64]) -> Vec<u8> {
 }
 
 pub(super) fn decode_objectives(bytes: &[u8]) -> Result<Vec<f64>, StoreError> {
-    if bytes.len() % 8 != 0 {
+    if !bytes.len().is_multiple_of(8) {
         return Err(StoreError::Corrupt {
             what: "objective vector",
             value: format!("{} bytes", bytes.len()),

@@ -282,36 +282,90 @@ impl Store {
                 metric.map(str::to_string),
             ),
         };
+        // In number order a page is a range of numbers (a study's trials
+        // are numbered 0, 1, 2, ... as they are created, none ever deleted:
+        // the row at offset k is trial k), read through the (study_id,
+        // number) index whatever the offset; SQL's OFFSET would walk every
+        // row before it.
+        let total = self.trials_count(id).await?;
         let sql = match key {
             Some(_) => format!(
                 "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1
                  ORDER BY {value} IS NULL, {value} {dir}, number LIMIT $3 OFFSET $4"
             ),
-            None => format!(
-                "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1
-                 ORDER BY number {dir} LIMIT $2 OFFSET $3"
-            ),
+            None if desc => "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1
+                 AND number <= $3 ORDER BY number DESC LIMIT $2"
+                .to_string(),
+            None => "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1
+                 AND number >= $3 ORDER BY number LIMIT $2"
+                .to_string(),
+        };
+        let from = if desc {
+            total - 1 - offset as i64
+        } else {
+            offset as i64
         };
         with_pool!(self, pool => {
-            let total: i64 = sqlx::query("SELECT COUNT(*) FROM trials WHERE study_id = $1")
-                .bind(id)
-                .fetch_one(pool)
-                .await?
-                .try_get(0)?;
-            let mut q = sqlx::query(&sql).bind(id);
-            if let Some(key) = &key {
-                q = q.bind(key);
+            let q = sqlx::query(&sql).bind(id);
+            let rows = match &key {
+                Some(key) => q.bind(key).bind(limit as i64).bind(offset as i64),
+                None => q.bind(limit as i64).bind(from),
             }
-            let rows = q.bind(limit as i64).bind(offset as i64).fetch_all(pool).await?;
+            .fetch_all(pool)
+            .await?;
             let page = rows.iter().map(|r| trial_row!(r)).collect::<Result<Vec<_>, _>>()?;
             Ok((total, page))
         })
     }
 
-    /// How many trials the study holds (created, in any state).
+    /// Up to `limit` trials numbered above `after` (from the first when
+    /// `None`), in number order: a keyset page, as cheap at the end of a
+    /// million trials as at the start.
+    pub async fn trials_after(
+        &self,
+        id: i64,
+        after: Option<i64>,
+        limit: usize,
+    ) -> Result<Vec<TrialRow>, StoreError> {
+        with_pool!(self, pool => {
+            let rows = sqlx::query(
+                "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 AND number > $2
+                 ORDER BY number LIMIT $3",
+            )
+            .bind(id)
+            .bind(after.unwrap_or(-1))
+            .bind(limit as i64)
+            .fetch_all(pool)
+            .await?;
+            rows.iter().map(|r| trial_row!(r)).collect()
+        })
+    }
+
+    /// The metric names any trial of the study has, sorted (the database
+    /// reads the keys; nothing but the names comes back).
+    pub async fn metric_names(&self, id: i64) -> Result<Vec<String>, StoreError> {
+        let sql = match self.backend {
+            Backend::Sqlite(_) => {
+                "SELECT DISTINCT j.key FROM trials t, json_each(t.metrics) j WHERE t.study_id = $1 AND t.metrics IS NOT NULL"
+            }
+            Backend::Postgres(_) => {
+                "SELECT DISTINCT jsonb_object_keys(CAST(metrics AS jsonb)) FROM trials WHERE study_id = $1 AND metrics IS NOT NULL"
+            }
+        };
+        let mut names: Vec<String> = with_pool!(self, pool => {
+            let rows = sqlx::query(sql).bind(id).fetch_all(pool).await?;
+            rows.iter().map(|r| r.try_get(0)).collect::<Result<Vec<String>, _>>()?
+        });
+        names.sort();
+        Ok(names)
+    }
+
+    /// How many trials the study holds (created, in any state): its
+    /// highest number plus one (numbers run 0, 1, 2, ... as trials are
+    /// created), one index lookup where COUNT(*) reads every row.
     pub async fn trials_count(&self, id: i64) -> Result<i64, StoreError> {
         with_pool!(self, pool => {
-            Ok(sqlx::query("SELECT COUNT(*) FROM trials WHERE study_id = $1")
+            Ok(sqlx::query("SELECT COALESCE(MAX(number) + 1, 0) FROM trials WHERE study_id = $1")
                 .bind(id)
                 .fetch_one(pool)
                 .await?

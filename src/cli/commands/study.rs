@@ -3,7 +3,7 @@
 use crate::cli::args::StudyAction;
 use crate::cli::progress::ProgressPrinter;
 use crate::cli::{emit, load, print_json, render, runtime, show, threads_or_default, CliError};
-use feedopt::report::study::{trial_views, trials_csv};
+use feedopt::report::study::{CsvLayout, TrialView};
 use feedopt::store::Store;
 use feedopt::worker::runner;
 use std::path::Path;
@@ -75,16 +75,68 @@ pub fn run(action: StudyAction) -> Result<(), CliError> {
             StudyAction::Export { id, db, csv, json } => {
                 let store = Store::open(&db.db).await?;
                 store.study(id).await?;
-                let rows = trial_views(&store.trials(id).await?);
-                if csv || !json {
-                    emit(&trials_csv(&rows));
-                } else {
-                    print_json(&rows);
-                }
+                export(&store, id, csv || !json).await?;
             }
         }
         Ok(())
     })
+}
+
+/// Trials read per page by `study export`.
+const EXPORT_PAGE_ROWS: usize = 1000;
+
+/// Print every trial of a study as CSV or as a pretty JSON array, page by
+/// page (keyset pages by number): memory stays one page's whatever the
+/// study's size, and the output is what [`trials_csv`] and a pretty
+/// array of [`TrialView`]s give for the whole study at once.
+async fn export(store: &Store, id: i64, csv: bool) -> Result<(), CliError> {
+    let layout = if csv {
+        let params = store
+            .trials_after(id, None, 1)
+            .await?
+            .first()
+            .map(|t| t.params.keys().cloned().collect())
+            .unwrap_or_default();
+        let metrics = store.metric_names(id).await?;
+        let layout = CsvLayout { params, metrics };
+        emit(&layout.header());
+        Some(layout)
+    } else {
+        None
+    };
+    let mut after = None;
+    let mut first = true;
+    loop {
+        let rows = store.trials_after(id, after, EXPORT_PAGE_ROWS).await?;
+        let mut chunk = String::new();
+        for r in &rows {
+            let view = TrialView::from(r);
+            match &layout {
+                Some(layout) => layout.row(&view, &mut chunk),
+                None => {
+                    chunk.push_str(if first { "[\n" } else { ",\n" });
+                    first = false;
+                    let pretty = serde_json::to_string_pretty(&view).expect("trials serialise");
+                    for (k, line) in pretty.lines().enumerate() {
+                        if k > 0 {
+                            chunk.push('\n');
+                        }
+                        chunk.push_str("  ");
+                        chunk.push_str(line);
+                    }
+                }
+            }
+        }
+        emit(&chunk);
+        after = rows.last().map(|r| r.number);
+        if rows.len() < EXPORT_PAGE_ROWS {
+            break;
+        }
+    }
+    if layout.is_none() {
+        emit(if first { "[]\n" } else { "\n]\n" });
+    }
+    Ok(())
 }
 
 /// Run (or resume) a stored study to the end with progress on stderr, then

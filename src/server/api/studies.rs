@@ -290,9 +290,62 @@ pub(super) async fn trials_csv(
 ) -> ApiResult<Response> {
     let id = study_id(&raw)?;
     state.store.study(id).await?;
-    let csv = study::trials_csv(&trial_views(&state.store.trials(id).await?));
-    Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response())
+    // Streamed in keyset pages: memory stays that of one page whatever the
+    // study's size. The columns come first: the first trial's parameters
+    // and every metric name any trial has (read by the database).
+    let params = state
+        .store
+        .trials_after(id, None, 1)
+        .await?
+        .first()
+        .map(|t| t.params.keys().cloned().collect())
+        .unwrap_or_default();
+    let metrics = state.store.metric_names(id).await?;
+    let layout = Arc::new(study::CsvLayout { params, metrics });
+    let header = layout.header();
+    let store = state.store.clone();
+    // (the last number sent, whether the header is out, whether done)
+    let pages = futures_util::stream::unfold(
+        (None::<i64>, false, false),
+        move |(after, started, done)| {
+            let (store, layout) = (store.clone(), layout.clone());
+            let header = header.clone();
+            async move {
+                if done {
+                    return None;
+                }
+                if !started {
+                    return Some((Ok::<_, std::io::Error>(header), (after, true, false)));
+                }
+                match store.trials_after(id, after, CSV_PAGE_ROWS).await {
+                    Ok(rows) if rows.is_empty() => None,
+                    Ok(rows) => {
+                        let mut chunk = String::with_capacity(rows.len() * 256);
+                        for r in &rows {
+                            layout.row(&TrialView::from(r), &mut chunk);
+                        }
+                        let last = rows.last().map(|r| r.number);
+                        Some((Ok(chunk), (last, true, rows.len() < CSV_PAGE_ROWS)))
+                    }
+                    // A failure mid-stream ends the body early (the client
+                    // sees a truncated transfer, not a complete file).
+                    Err(e) => Some((
+                        Err(std::io::Error::other(e.to_string())),
+                        (after, true, true),
+                    )),
+                }
+            }
+        },
+    );
+    Ok((
+        [(header::CONTENT_TYPE, "text/csv; charset=utf-8")],
+        axum::body::Body::from_stream(pages),
+    )
+        .into_response())
 }
+
+/// Trials per page of a streamed CSV export.
+const CSV_PAGE_ROWS: usize = 1000;
 
 /// One trial with its plot data.
 #[derive(Debug, Serialize, utoipa::ToSchema)]
