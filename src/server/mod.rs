@@ -147,6 +147,10 @@ pub struct AppState {
     pub local_workers: bool,
     /// Best trial per study, re-ranked only when the study moves on.
     pub summaries: Arc<std::sync::Mutex<std::collections::HashMap<i64, CachedBest>>>,
+    /// The density plots of large studies' pages as last drawn, by study,
+    /// with the (trials done, state) they were drawn at: a finished study's
+    /// are drawn once.
+    pub large_plots: Arc<std::sync::Mutex<std::collections::HashMap<i64, DrawnPlots>>>,
     /// Full pages of finished trials as sent (see [`pages`]).
     pub pages: Arc<pages::PageCache>,
     /// The rayon pool of this process: local trials and grade comparisons.
@@ -155,6 +159,10 @@ pub struct AppState {
     pub compute: Arc<tokio::sync::Semaphore>,
     pub budgets: Budgets,
 }
+
+/// A large study page's plots as drawn, with the (trials done, state) of
+/// the study then.
+pub type DrawnPlots = ((i64, StudyState), Arc<str>);
 
 /// A study's best trial as last ranked, and when: (trials done, state),
 /// the instant, and whether a re-ranking is under way.
@@ -285,6 +293,7 @@ pub async fn build(opts: &ServeOptions) -> Result<(axum::Router, AppState), Serv
         threads,
         local_workers,
         summaries: Arc::new(std::sync::Mutex::new(std::collections::HashMap::new())),
+        large_plots: Arc::new(std::sync::Mutex::new(std::collections::HashMap::new())),
         pages: Arc::new(pages::PageCache::new(opts.page_cache)),
         pool: Arc::new(pool),
         compute: Arc::new(tokio::sync::Semaphore::new(threads)),

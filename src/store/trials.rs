@@ -341,6 +341,31 @@ impl Store {
         })
     }
 
+    /// The least and the greatest value of a metric over the study's
+    /// completed trials (`None` when none has it), computed by the
+    /// database: the extents of a density plot before its trials stream.
+    pub async fn metric_range(
+        &self,
+        id: i64,
+        metric: &str,
+    ) -> Result<Option<(f64, f64)>, StoreError> {
+        let (value, key) = match self.backend {
+            Backend::Sqlite(_) => ("json_extract(metrics, $2)", format!("$.{metric}")),
+            Backend::Postgres(_) => (
+                "CAST(CAST(metrics AS jsonb) ->> $2 AS DOUBLE PRECISION)",
+                metric.to_string(),
+            ),
+        };
+        let sql = format!(
+            "SELECT CAST(MIN({value}) AS DOUBLE PRECISION), CAST(MAX({value}) AS DOUBLE PRECISION) FROM trials WHERE study_id = $1 AND state = 'COMPLETE'"
+        );
+        with_pool!(self, pool => {
+            let r = sqlx::query(&sql).bind(id).bind(&key).fetch_one(pool).await?;
+            let (lo, hi): (Option<f64>, Option<f64>) = (r.try_get(0)?, r.try_get(1)?);
+            Ok(lo.zip(hi))
+        })
+    }
+
     /// The metric names any trial of the study has, sorted (the database
     /// reads the keys; nothing but the names comes back).
     pub async fn metric_names(&self, id: i64) -> Result<Vec<String>, StoreError> {

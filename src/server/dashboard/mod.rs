@@ -3,7 +3,9 @@
 //! units and legends; pages refresh every 2 s while a study runs.
 
 mod compare;
+mod density;
 mod frf;
+mod large;
 mod options;
 pub mod parallel;
 pub mod plot;
@@ -189,8 +191,7 @@ pub async fn study(
     let id = path_id(&raw, "study")?;
     let row = state.store.study(id).await?;
     let spec = row.spec().map_err(ApiError::from)?;
-    let trials = state.store.trials(id).await?;
-    let summary = crate::report::study::Summary::of(&row, &spec, &trials);
+    let summary = crate::worker::runner::summarise(&state.store, id).await?;
     let running = row.state.is_open();
     let mut body = format!(
         "<h1>Study {id}: {}</h1><p class=\"sampler\">sampler <b>{}</b>{}</p><p>state <b>{}</b>, {} of {} trials done, {} failed. <a href=\"/studies/{id}/trials\">All trials (a table sortable by any metric)</a></p>",
@@ -206,130 +207,30 @@ pub async fn study(
         row.trials_total,
         row.trials_failed
     );
-    let done: Vec<(i64, &crate::study::Metrics)> = trials
-        .iter()
-        .filter(|t| t.state == crate::study::TrialState::Done)
-        .filter_map(|t| t.metrics.as_ref().map(|m| (t.number, m)))
-        .collect();
-    let obj0 = &spec.objectives[0].metric;
-    // Objective history with the best feasible value so far (the best
-    // trial's ranking: an infeasible trial never improves it); with
-    // constraints, infeasible trials are grey.
-    let feasible = |m: &crate::study::Metrics| crate::study::pareto::violation(&spec, m) == 0.0;
-    let history = |keep: bool| -> Vec<(f64, f64)> {
-        done.iter()
-            .filter(|(_, m)| feasible(m) == keep)
-            .filter_map(|(n, m)| m.get(obj0).map(|v| (*n as f64, *v)))
-            .collect()
-    };
-    let mut series = vec![Series {
-        name: if spec.constraints.is_empty() {
-            "trial"
-        } else {
-            "feasible trial"
-        },
-        points: history(true),
-        color: COLORS[0],
-        line: false,
-    }];
-    if !spec.constraints.is_empty() {
-        series.push(Series {
-            name: "infeasible trial",
-            points: history(false),
-            color: "#aaa",
-            line: false,
-        });
-    }
-    series.push(Series {
-        name: "best feasible so far",
-        points: compare::best_so_far(&spec, &trials),
-        color: COLORS[1],
-        line: true,
-    });
-    body.push_str(&svg_plot(
-        &format!("objective history: {obj0}"),
-        "trial number",
-        obj0,
-        &series,
-        &[],
-    ));
-    if spec.objectives.len() >= 2 {
-        let o1 = &spec.objectives[1].metric;
-        let pts: Vec<(f64, f64)> = done
-            .iter()
-            .filter_map(|(_, m)| Some((*m.get(obj0)?, *m.get(o1)?)))
-            .collect();
-        let front: Vec<(f64, f64)> = {
-            let mut f: Vec<(f64, f64)> = done
-                .iter()
-                .filter(|(n, _)| summary.pareto.contains(n))
-                .filter_map(|(_, m)| Some((*m.get(obj0)?, *m.get(o1)?)))
-                .collect();
-            f.sort_by(|a, b| a.0.total_cmp(&b.0));
-            f
+    // Point by point up to LARGE_STUDY_TRIALS finished trials; density
+    // views above, streamed from the store in bounded memory.
+    if row.trials_done > large::LARGE_STUDY_TRIALS {
+        let key = (row.trials_done, row.state);
+        let kept = {
+            let cache = state.large_plots.lock().expect("plot cache");
+            cache
+                .get(&id)
+                .filter(|(k, _)| *k == key)
+                .map(|(_, p)| p.clone())
         };
-        body.push_str(&svg_plot(
-            "Pareto front",
-            obj0,
-            o1,
-            &[
-                Series {
-                    name: "trials",
-                    points: pts,
-                    color: COLORS[0],
-                    line: false,
-                },
-                Series {
-                    name: "Pareto front",
-                    points: front,
-                    color: COLORS[1],
-                    line: true,
-                },
-            ],
-            &[],
-        ));
-    }
-    // Every finished trial across the parameters and objectives.
-    let mut pinned = summary.pareto.clone();
-    pinned.extend(summary.best.as_ref().map(|b| b.number));
-    body.push_str(&parallel::parallel_coordinates(
-        &spec,
-        &trials,
-        &pinned,
-        parallel::MAX_LINES,
-    ));
-    // Parameters against the first objective (scatter, one plot per varying
-    // parameter; a log-distributed one on a log axis).
-    for (name, p) in spec.parameters() {
-        if p.is_fixed() {
-            continue;
-        }
-        let pts: Vec<(f64, f64)> = trials
-            .iter()
-            .filter(|t| t.state == crate::study::TrialState::Done)
-            .filter_map(|t| Some((*t.params.get(name)?, *t.metrics.as_ref()?.get(obj0)?)))
-            .collect();
-        body.push_str(
-            &Plot {
-                title: &format!("{name} against {obj0}"),
-                x_label: name,
-                y_label: obj0,
-                series: &[Series {
-                    name: "trial",
-                    points: pts,
-                    color: COLORS[2],
-                    line: false,
-                }],
-                labels: &[],
-                markers: &[],
-                log_x: matches!(p, crate::study::space::Param::Range { log: true, .. }),
-                log_y: false,
+        let plots = match kept {
+            Some(p) => p,
+            None => {
+                let p: std::sync::Arc<str> =
+                    large::plots(&state, id, &spec, &summary).await?.into();
+                let mut cache = state.large_plots.lock().expect("plot cache");
+                cache.insert(id, (key, p.clone()));
+                p
             }
-            .svg(),
-        );
-    }
-    if crate::study::sweep::is_sweep(&spec).is_ok() {
-        body.push_str(&sweep::section(&state, id, &spec, &row, &trials).await?);
+        };
+        body.push_str(&plots);
+    } else {
+        body.push_str(&point_plots(&state, id, &spec, &row, &summary).await?);
     }
     if let Some(b) = &summary.best {
         if let Some(a) = state.store.artifacts(id, b.number).await? {
@@ -448,4 +349,142 @@ pub async fn grade_comparison(
     }
     body.push_str("</table>");
     Ok(page(&format!("grade comparison {id}"), false, &body))
+}
+
+/// The study page's plots drawn point by point (every finished trial).
+async fn point_plots(
+    state: &AppState,
+    id: i64,
+    spec: &crate::study::StudySpec,
+    row: &crate::store::StudyRow,
+    summary: &crate::report::study::Summary,
+) -> Result<String, ApiError> {
+    let trials = state.store.trials(id).await?;
+    let mut body = String::new();
+    let done: Vec<(i64, &crate::study::Metrics)> = trials
+        .iter()
+        .filter(|t| t.state == crate::study::TrialState::Done)
+        .filter_map(|t| t.metrics.as_ref().map(|m| (t.number, m)))
+        .collect();
+    let obj0 = &spec.objectives[0].metric;
+    // Objective history with the best feasible value so far (the best
+    // trial's ranking: an infeasible trial never improves it); with
+    // constraints, infeasible trials are grey.
+    let feasible = |m: &crate::study::Metrics| crate::study::pareto::violation(spec, m) == 0.0;
+    let history = |keep: bool| -> Vec<(f64, f64)> {
+        done.iter()
+            .filter(|(_, m)| feasible(m) == keep)
+            .filter_map(|(n, m)| m.get(obj0).map(|v| (*n as f64, *v)))
+            .collect()
+    };
+    let mut series = vec![Series {
+        name: if spec.constraints.is_empty() {
+            "trial"
+        } else {
+            "feasible trial"
+        },
+        points: history(true),
+        color: COLORS[0],
+        line: false,
+    }];
+    if !spec.constraints.is_empty() {
+        series.push(Series {
+            name: "infeasible trial",
+            points: history(false),
+            color: "#aaa",
+            line: false,
+        });
+    }
+    series.push(Series {
+        name: "best feasible so far",
+        points: compare::best_so_far(spec, &trials),
+        color: COLORS[1],
+        line: true,
+    });
+    body.push_str(&svg_plot(
+        &format!("objective history: {obj0}"),
+        "trial number",
+        obj0,
+        &series,
+        &[],
+    ));
+    if spec.objectives.len() >= 2 {
+        let o1 = &spec.objectives[1].metric;
+        let pts: Vec<(f64, f64)> = done
+            .iter()
+            .filter_map(|(_, m)| Some((*m.get(obj0)?, *m.get(o1)?)))
+            .collect();
+        let front: Vec<(f64, f64)> = {
+            let mut f: Vec<(f64, f64)> = done
+                .iter()
+                .filter(|(n, _)| summary.pareto.contains(n))
+                .filter_map(|(_, m)| Some((*m.get(obj0)?, *m.get(o1)?)))
+                .collect();
+            f.sort_by(|a, b| a.0.total_cmp(&b.0));
+            f
+        };
+        body.push_str(&svg_plot(
+            "Pareto front",
+            obj0,
+            o1,
+            &[
+                Series {
+                    name: "trials",
+                    points: pts,
+                    color: COLORS[0],
+                    line: false,
+                },
+                Series {
+                    name: "Pareto front",
+                    points: front,
+                    color: COLORS[1],
+                    line: true,
+                },
+            ],
+            &[],
+        ));
+    }
+    // Every finished trial across the parameters and objectives.
+    let mut pinned = summary.pareto.clone();
+    pinned.extend(summary.best.as_ref().map(|b| b.number));
+    body.push_str(&parallel::parallel_coordinates(
+        spec,
+        &trials,
+        &pinned,
+        parallel::MAX_LINES,
+    ));
+    // Parameters against the first objective (scatter, one plot per varying
+    // parameter; a log-distributed one on a log axis).
+    for (name, p) in spec.parameters() {
+        if p.is_fixed() {
+            continue;
+        }
+        let pts: Vec<(f64, f64)> = trials
+            .iter()
+            .filter(|t| t.state == crate::study::TrialState::Done)
+            .filter_map(|t| Some((*t.params.get(name)?, *t.metrics.as_ref()?.get(obj0)?)))
+            .collect();
+        body.push_str(
+            &Plot {
+                title: &format!("{name} against {obj0}"),
+                x_label: name,
+                y_label: obj0,
+                series: &[Series {
+                    name: "trial",
+                    points: pts,
+                    color: COLORS[2],
+                    line: false,
+                }],
+                labels: &[],
+                markers: &[],
+                log_x: matches!(p, crate::study::space::Param::Range { log: true, .. }),
+                log_y: false,
+            }
+            .svg(),
+        );
+    }
+    if crate::study::sweep::is_sweep(spec).is_ok() {
+        body.push_str(&sweep::section(state, id, spec, row, &trials).await?);
+    }
+    Ok(body)
 }
