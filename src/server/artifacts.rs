@@ -58,7 +58,7 @@ pub async fn trial_artifacts(
     };
     let spec = state.store.study(id).await?.spec()?;
     let params = trial.params.clone();
-    let outcome = crate::server::api::run_budgeted(
+    let outcome = crate::server::slots::run_budgeted(
         state,
         RECOMPUTE_BUDGET,
         1,

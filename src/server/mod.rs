@@ -20,6 +20,7 @@ pub mod comparisons;
 pub mod dashboard;
 pub mod error;
 pub mod pages;
+pub mod slots;
 
 pub use error::{path_id, ApiError};
 

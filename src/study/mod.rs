@@ -14,6 +14,7 @@ pub mod grades;
 pub mod manufacturing;
 pub mod param;
 pub mod pareto;
+pub mod plot_data;
 pub mod ranking;
 pub mod run;
 pub mod sampler;

@@ -11,7 +11,7 @@
 
 pub use super::controller::{ControllerSpace, GainSpace, TuneSpec};
 pub use super::param::{Param, SpecError, MAX_CHOICES};
-use super::ranking::{PlotData, TOP_K_MAX};
+use super::plot_data::{PlotData, TOP_K_MAX};
 pub use super::scenario::ScenarioSpec;
 use crate::gear::{limits, Mate};
 use crate::range::{num, Range};

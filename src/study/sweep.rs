@@ -12,7 +12,7 @@
 
 use super::controller::ControllerSpace;
 use super::param::{Param, SpecError};
-use super::ranking::{Keep, PlotData};
+use super::plot_data::{Keep, PlotData};
 use super::scenario::ScenarioSpec;
 use super::space::{Direction, GearSpace, Objective, SamplerSpec, StudySpec};
 use crate::analysis::{OrderLabel, OrderLine};

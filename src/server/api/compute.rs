@@ -11,13 +11,13 @@
 //! queues instead of oversubscribing the cores.
 
 use super::ApiJson;
-use crate::budget::Budget;
 use crate::drive::{score_coupled, simulate_coupled_within, FeedDrive};
 use crate::gear::{accuracy, GearDesign, GearSpec, Preset};
 use crate::report::frf::{frf_report, FrfReport};
 use crate::report::simulate::{coupled_report, Series, SimulationReport};
 use crate::report::tune::{tune_report, TuneReport};
 use crate::server::error::{path_id, responses, ApiError, ApiResult};
+use crate::server::slots::run_budgeted;
 use crate::server::{AppState, MAX_GRADES, MAX_SYNC_SIMULATED_S};
 use crate::study::grades::{compare, GradeComparison, GradeComparisonSpec};
 use crate::study::{ScenarioSpec, TuneSpec};
@@ -27,9 +27,6 @@ use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::time::Duration;
 
 /// Points of the optional time series.
 pub const SERIES_POINTS: usize = 2000;
@@ -137,47 +134,6 @@ fn gear_of(preset: Option<Preset>, gear: Option<&GearSpec>) -> ApiResult<(String
             Ok((format!("preset {preset}"), GearDesign::preset(preset)))
         }
     }
-}
-
-/// Raises the cancel flag when dropped: a request whose client went away
-/// is dropped by the server, and its work sees the flag and stops.
-struct CancelOnDrop(Arc<AtomicBool>);
-
-impl Drop for CancelOnDrop {
-    fn drop(&mut self) {
-        self.0.store(true, Ordering::Relaxed);
-    }
-}
-
-/// Run `work` on a blocking thread under a budget of `limit` from now,
-/// holding `slots` of the service's compute slots (waiting for them counts
-/// against the budget).
-pub(crate) async fn run_budgeted<T: Send + 'static>(
-    state: &AppState,
-    limit: Duration,
-    slots: u32,
-    what: &'static str,
-    work: impl FnOnce(&Budget) -> ApiResult<T> + Send + 'static,
-) -> ApiResult<T> {
-    let cancel = Arc::new(AtomicBool::new(false));
-    let budget = Budget::within(limit).with_cancel(cancel.clone());
-    let _cancel_on_drop = CancelOnDrop(cancel);
-    let slots = slots.min(state.threads as u32).max(1);
-    let permit = tokio::time::timeout(limit, state.compute.clone().acquire_many_owned(slots))
-        .await
-        .map_err(|_| {
-            ApiError::busy(format!(
-                "every compute slot stayed busy for this request's {} s budget; try again",
-                crate::range::num(limit.as_secs_f64())
-            ))
-        })?
-        .map_err(|e| ApiError::internal(what, e))?;
-    tokio::task::spawn_blocking(move || {
-        let _permit = permit;
-        work(&budget)
-    })
-    .await
-    .map_err(|e| ApiError::internal(what, e))?
 }
 
 #[utoipa::path(post, path = "/v1/simulations", request_body = SimulationRequest,

@@ -9,7 +9,7 @@ mod compute;
 mod ops;
 mod studies;
 
-pub(crate) use compute::{frequency_responses_of, run_budgeted};
+pub(crate) use compute::frequency_responses_of;
 pub use compute::{FrfRequest, SimulationRequest, TuneRequest};
 
 use super::error::{ApiError, ErrorBody};
