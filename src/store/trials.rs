@@ -37,6 +37,18 @@ macro_rules! insert_artifacts {
 }
 
 impl Store {
+    /// A metric's value as a number, from the stored JSON text: the SQL
+    /// expression (its key bound as `$2`) and the key to bind.
+    fn metric_value(&self, metric: &str) -> (&'static str, String) {
+        match self.backend {
+            Backend::Sqlite(_) => ("json_extract(metrics, $2)", format!("$.{metric}")),
+            Backend::Postgres(_) => (
+                "CAST(CAST(metrics AS jsonb) ->> $2 AS DOUBLE PRECISION)",
+                metric.to_string(),
+            ),
+        }
+    }
+
     /// Claim up to `limit` WAITING trials, lowest study and number first,
     /// in one atomic statement: of study `only` if given, else of any study
     /// that is waiting or running. Each claim counts an attempt.
@@ -272,15 +284,12 @@ impl Store {
     ) -> Result<(i64, Vec<TrialRow>), StoreError> {
         let dir = if desc { "DESC" } else { "ASC" };
         // The metric's value as a number, from the stored JSON text.
-        let (value, key) = match self.backend {
-            Backend::Sqlite(_) => (
-                "json_extract(metrics, $2)",
-                metric.map(|m| format!("$.{m}")),
-            ),
-            Backend::Postgres(_) => (
-                "CAST(CAST(metrics AS jsonb) ->> $2 AS DOUBLE PRECISION)",
-                metric.map(str::to_string),
-            ),
+        let (value, key) = match metric {
+            Some(m) => {
+                let (value, key) = self.metric_value(m);
+                (value, Some(key))
+            }
+            None => ("", None),
         };
         // In number order a page is a range of numbers (a study's trials
         // are numbered 0, 1, 2, ... as they are created, none ever deleted:
@@ -349,13 +358,7 @@ impl Store {
         id: i64,
         metric: &str,
     ) -> Result<Option<(f64, f64)>, StoreError> {
-        let (value, key) = match self.backend {
-            Backend::Sqlite(_) => ("json_extract(metrics, $2)", format!("$.{metric}")),
-            Backend::Postgres(_) => (
-                "CAST(CAST(metrics AS jsonb) ->> $2 AS DOUBLE PRECISION)",
-                metric.to_string(),
-            ),
-        };
+        let (value, key) = self.metric_value(metric);
         let sql = format!(
             "SELECT CAST(MIN({value}) AS DOUBLE PRECISION), CAST(MAX({value}) AS DOUBLE PRECISION) FROM trials WHERE study_id = $1 AND state = 'COMPLETE'"
         );
