@@ -397,6 +397,7 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
             let policy = ReapPolicy {
                 stale_after: Duration::from_millis(300),
                 max_attempts: 2,
+                ..ReapPolicy::default()
             };
             // "ghost" never registered: only its heartbeat can tell.
             let first = store.claim(Some(id), 2, "ghost").await.unwrap();
@@ -483,6 +484,7 @@ fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
             let patient = ReapPolicy {
                 stale_after: Duration::from_secs(3600),
                 max_attempts: 3,
+                ..ReapPolicy::default()
             };
             assert_eq!(
                 store.reap(patient, all).await.unwrap(),

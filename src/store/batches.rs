@@ -17,12 +17,6 @@ use sqlx::Row;
 /// holder that died is replaced after this).
 pub const LEASE_S: f64 = 10.0;
 
-fn now_s() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
 /// What one call to [`Store::suggest_next`] did.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Suggested {
@@ -61,17 +55,18 @@ impl Store {
     /// of the spec, the seed and the finished trials, so a process that
     /// takes over a dead holder's lease writes what the holder would have.
     pub async fn suggest_next(&self, id: i64, holder: &str) -> Result<Suggested, StoreError> {
-        let t = now_s();
+        // The lease's time is the database's, whatever this machine's clock says.
+        let sql = format!(
+            "UPDATE studies SET suggester = $1, suggester_until = {now} + $2
+             WHERE id = $3 AND state IN ('WAITING', 'RUNNING') AND stop_reason IS NULL
+               AND (suggester IS NULL OR suggester = $1 OR suggester_until < {now})",
+            now = self.now_s()
+        );
         let taken = with_pool!(self, pool => {
-            sqlx::query(
-                "UPDATE studies SET suggester = $1, suggester_until = $2
-                 WHERE id = $3 AND state IN ('WAITING', 'RUNNING') AND stop_reason IS NULL
-                   AND (suggester IS NULL OR suggester = $1 OR suggester_until < $4)",
-            )
+            sqlx::query(&sql)
             .bind(holder)
-            .bind(t + LEASE_S)
+            .bind(LEASE_S)
             .bind(id)
-            .bind(t)
             .execute(pool)
             .await?
             .rows_affected()

@@ -3,7 +3,6 @@
 //! the background), and `comparison_samples`, every evaluated sample of an
 //! options comparison.
 
-use super::rows::now;
 use super::{Backend, Store, StoreError};
 use crate::study::grades::{GradeComparison, GradeComparisonSpec};
 use crate::study::manufacturing::{SampleRow, Summary};
@@ -43,12 +42,15 @@ impl Store {
         let spec = &spec.clone().with_stored_defaults();
         let (spec_json, result_json) =
             (serde_json::to_string(spec)?, serde_json::to_string(result)?);
+        let sql = format!(
+            "INSERT INTO grade_comparisons (name, spec, result, created_at) VALUES ($1, $2, $3, {}) RETURNING id",
+            self.now_text()
+        );
         with_pool!(self, pool => {
-            Ok(sqlx::query("INSERT INTO grade_comparisons (name, spec, result, created_at) VALUES ($1, $2, $3, $4) RETURNING id")
+            Ok(sqlx::query(&sql)
                 .bind(&spec.name)
                 .bind(&spec_json)
                 .bind(&result_json)
-                .bind(now())
                 .fetch_one(pool)
                 .await?
                 .try_get(0)?)
@@ -62,11 +64,14 @@ impl Store {
     ) -> Result<i64, StoreError> {
         let spec = &spec.clone().with_stored_defaults();
         let spec_json = serde_json::to_string(spec)?;
+        let sql = format!(
+            "INSERT INTO grade_comparisons (name, spec, result, created_at, status) VALUES ($1, $2, 'null', {}, 'running') RETURNING id",
+            self.now_text()
+        );
         with_pool!(self, pool => {
-            Ok(sqlx::query("INSERT INTO grade_comparisons (name, spec, result, created_at, status) VALUES ($1, $2, 'null', $3, 'running') RETURNING id")
+            Ok(sqlx::query(&sql)
                 .bind(&spec.name)
                 .bind(&spec_json)
-                .bind(now())
                 .fetch_one(pool)
                 .await?
                 .try_get(0)?)

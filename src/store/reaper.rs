@@ -2,7 +2,7 @@
 //! retry limit, then fail with the reason; studies left with nothing open
 //! are finished.
 
-use super::rows::{now, time};
+use super::rows::time;
 use super::workers::{host_key, pid_alive};
 use super::{Backend, Store, StoreError};
 use serde::Serialize;
@@ -16,6 +16,9 @@ pub struct Reaped {
     pub requeued: u64,
     /// Trials that reached the retry limit and were marked FAIL.
     pub failed: u64,
+    /// Worker rows removed: silent for longer than the retention and
+    /// holding no trial.
+    pub pruned: u64,
 }
 
 /// When the reaper considers a claim abandoned.
@@ -25,13 +28,22 @@ pub struct ReapPolicy {
     pub stale_after: Duration,
     /// Claims per trial before it is failed instead of re-queued.
     pub max_attempts: i64,
+    /// A worker's row is kept this long after its last heartbeat (for the
+    /// workers list and audits of who ran what), then removed by the next
+    /// reaper pass over every worker. A row that still holds a RUNNING
+    /// trial is kept until the trial is given back.
+    pub retain_workers: Duration,
 }
+
+/// How long a silent worker's row is kept: a week.
+pub const WORKER_RETENTION: Duration = Duration::from_secs(7 * 24 * 3600);
 
 impl Default for ReapPolicy {
     fn default() -> Self {
         Self {
             stale_after: Duration::from_secs(30),
             max_attempts: 3,
+            retain_workers: WORKER_RETENTION,
         }
     }
 }
@@ -48,6 +60,9 @@ pub enum ReapScope<'a> {
     /// This worker's own leftovers (a claim whose answer it lost).
     Mine(&'a str),
 }
+
+/// Only if the row is still exactly the claim that was read.
+const SAME: &str = "state = 'RUNNING' AND worker IS NOT DISTINCT FROM $2 AND attempts = $3 AND heartbeat_at IS NOT DISTINCT FROM $4";
 
 impl Store {
     /// One reaper pass: RUNNING trials whose worker is dead go back to
@@ -69,16 +84,19 @@ impl Store {
         policy: ReapPolicy,
         scope: ReapScope<'_>,
     ) -> Result<Reaped, StoreError> {
-        let stamp = now();
-        let stamp_s = time(&stamp)?;
         let here = host_key();
         let (filter, mine) = match scope {
             ReapScope::All { .. } => ("", None),
             ReapScope::Mine(name) => ("AND t.worker = $1", Some(name)),
         };
         let sql = format!(
-            "SELECT t.id, t.study_id, t.worker, t.attempts, t.heartbeat_at, w.host, w.pid, w.stale_after_s
-             FROM trials t LEFT JOIN workers w ON w.name = t.worker WHERE t.state = 'RUNNING' {filter} ORDER BY t.id"
+            "SELECT t.id, t.study_id, t.worker, t.attempts, t.heartbeat_at, w.host, w.pid, w.stale_after_s, {now} AS now_s
+             FROM trials t LEFT JOIN workers w ON w.name = t.worker WHERE t.state = 'RUNNING' {filter} ORDER BY t.id",
+            now = self.now_s()
+        );
+        let fail = format!(
+            "UPDATE trials SET state = 'FAIL', error = $5, finished_at = {} WHERE id = $1 AND {SAME}",
+            self.now_text()
         );
         let reaped = with_pool!(self, pool => 'reap: {
             let mut q = sqlx::query(&sql);
@@ -92,6 +110,8 @@ impl Store {
                 let host: Option<String> = r.try_get(5)?;
                 let pid: Option<i64> = r.try_get(6)?;
                 let deadline: Option<f64> = r.try_get(7)?;
+                // Judged by the database's clock, as every heartbeat is stamped.
+                let stamp_s: f64 = r.try_get(8)?;
                 let is_dead = match scope {
                     ReapScope::Mine(_) => true,
                     ReapScope::All { stale } => {
@@ -120,12 +140,8 @@ impl Store {
             let mut failed_in: std::collections::BTreeMap<i64, i64> = Default::default();
             for (trial, study, worker, attempts, heartbeat) in &dead {
                 let who = worker.as_deref().unwrap_or("?");
-                // Only if the row is still exactly the claim that was read.
-                const SAME: &str = "state = 'RUNNING' AND worker IS NOT DISTINCT FROM $2 AND attempts = $3 AND heartbeat_at IS NOT DISTINCT FROM $4";
                 if *attempts >= policy.max_attempts {
-                    let n = sqlx::query(&format!(
-                        "UPDATE trials SET state = 'FAIL', error = $5, finished_at = $6 WHERE id = $1 AND {SAME}"
-                    ))
+                    let n = sqlx::query(&fail)
                     .bind(trial)
                     .bind(worker)
                     .bind(attempts)
@@ -134,7 +150,6 @@ impl Store {
                         "abandoned: its worker was lost {attempts} times (last {who}); retry limit {}",
                         policy.max_attempts
                     ))
-                    .bind(&stamp)
                     .execute(&mut *tx)
                     .await?
                     .rows_affected();
@@ -172,6 +187,27 @@ impl Store {
         if reaped.failed > 0 || matches!(scope, ReapScope::All { .. }) {
             self.finish_studies().await?;
         }
+        let mut reaped = reaped;
+        if matches!(scope, ReapScope::All { .. }) {
+            reaped.pruned = self.prune_workers(policy.retain_workers).await?;
+        }
         Ok(reaped)
+    }
+
+    /// Remove the rows of workers silent for longer than `retain` (by the
+    /// database's clock) that hold no RUNNING trial; returns how many.
+    pub async fn prune_workers(&self, retain: Duration) -> Result<u64, StoreError> {
+        let sql = format!(
+            "DELETE FROM workers WHERE CAST(heartbeat_at AS DOUBLE PRECISION) < {} - $1
+             AND NOT EXISTS (SELECT 1 FROM trials t WHERE t.state = 'RUNNING' AND t.worker = workers.name)",
+            self.now_s()
+        );
+        with_pool!(self, pool => {
+            Ok(sqlx::query(&sql)
+                .bind(retain.as_secs_f64())
+                .execute(pool)
+                .await?
+                .rows_affected())
+        })
     }
 }

@@ -2,7 +2,7 @@
 //! times, workers, claims. What the database keeps as text (Optuna's state
 //! words, times as seconds with milliseconds) is read here once.
 
-use super::StoreError;
+use super::{Backend, Store, StoreError};
 use crate::study::{Metrics, Params, StudySpec, StudyState, TrialState};
 use serde::Serialize;
 
@@ -44,13 +44,32 @@ pub struct TrialRow {
     pub wall_ms: Option<f64>,
 }
 
-/// Now, as stored: seconds since the epoch with milliseconds, as text
-/// (sortable, no time-zone library; earlier releases wrote the same).
-pub(super) fn now() -> String {
-    let d = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default();
-    format!("{}.{:03}", d.as_secs(), d.subsec_millis())
+/// The database's clock, never this machine's: every stored time, and
+/// every judgement of a heartbeat or a lease, reads it, so that a worker
+/// whose clock is minutes off is neither reaped while alive nor kept while
+/// dead. As stored: seconds since the epoch with milliseconds, as text
+/// (sortable, no time-zone library; earlier releases wrote the same from
+/// the local clock). SQLite's database clock is the machine the file is on.
+impl Store {
+    /// SQL for the database's now, as stored time text.
+    pub(super) fn now_text(&self) -> &'static str {
+        match self.backend {
+            Backend::Sqlite(_) => "printf('%.3f', (julianday('now') - 2440587.5) * 86400.0)",
+            Backend::Postgres(_) => {
+                "CAST(ROUND(CAST(EXTRACT(EPOCH FROM clock_timestamp()) AS NUMERIC), 3) AS TEXT)"
+            }
+        }
+    }
+
+    /// SQL for the database's now, seconds since the epoch (a double).
+    pub(super) fn now_s(&self) -> &'static str {
+        match self.backend {
+            Backend::Sqlite(_) => "((julianday('now') - 2440587.5) * 86400.0)",
+            Backend::Postgres(_) => {
+                "CAST(EXTRACT(EPOCH FROM clock_timestamp()) AS DOUBLE PRECISION)"
+            }
+        }
+    }
 }
 
 /// A stored time, read once: seconds since the epoch.
@@ -119,6 +138,8 @@ pub struct WorkerRow {
     /// Seconds since the epoch.
     pub started_at: f64,
     pub heartbeat_at: f64,
+    /// How long ago the last heartbeat was, by the database's clock, s.
+    pub heartbeat_age_s: f64,
     pub trials_done: i64,
 }
 

@@ -1,7 +1,7 @@
 //! The `studies` table: creating a study with all its trials, reading
 //! studies, and moving their state (start, finish, cancel).
 
-use super::rows::{now, optional_time, study_state, time, StudyRow, STUDY_COLUMNS};
+use super::rows::{optional_time, study_state, time, StudyRow, STUDY_COLUMNS};
 use super::{Backend, Store, StoreError};
 use crate::study::{Params, StudySpec, StudyState};
 use sqlx::Row;
@@ -66,7 +66,6 @@ impl Store {
         let spec = &spec.clone().with_stored_defaults();
         let rows = encode_trials(trials)?;
         let spec_json = serde_json::to_string(spec)?;
-        let created = now();
         let adaptive = spec.sampler.kind.is_adaptive();
         let total = if adaptive {
             spec.sampler.trials
@@ -74,14 +73,15 @@ impl Store {
             trials.len()
         };
         let batch = adaptive.then_some(0i64);
+        let insert = format!(
+            "INSERT INTO studies (name, spec, state, created_at, trials_total, ranked) VALUES ($1, $2, 'WAITING', {}, $3, 1) RETURNING id",
+            self.now_text()
+        );
         with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
-            let id: i64 = sqlx::query(
-                "INSERT INTO studies (name, spec, state, created_at, trials_total, ranked) VALUES ($1, $2, 'WAITING', $3, $4, 1) RETURNING id",
-            )
+            let id: i64 = sqlx::query(&insert)
             .bind(&spec.name)
             .bind(&spec_json)
-            .bind(&created)
             .bind(total as i64)
             .fetch_one(&mut *tx)
             .await?
@@ -114,11 +114,12 @@ impl Store {
 
     /// Mark a study RUNNING (a cancelled or finished one stays as it is).
     pub async fn start(&self, id: i64) -> Result<(), StoreError> {
+        let sql = format!(
+            "UPDATE studies SET state = 'RUNNING', started_at = COALESCE(started_at, {}) WHERE id = $1 AND state IN ('WAITING', 'RUNNING')",
+            self.now_text()
+        );
         with_pool!(self, pool => {
-            sqlx::query(
-                "UPDATE studies SET state = 'RUNNING', started_at = COALESCE(started_at, $1) WHERE id = $2 AND state IN ('WAITING', 'RUNNING')",
-            )
-            .bind(now())
+            sqlx::query(&sql)
             .bind(id)
             .execute(pool)
             .await?;
@@ -130,13 +131,14 @@ impl Store {
     /// waiting or running and none left to suggest (its budget created, or
     /// stopped early); returns how many.
     pub async fn finish_studies(&self) -> Result<u64, StoreError> {
+        let sql = format!(
+            "UPDATE studies SET state = 'COMPLETE', finished_at = {} WHERE state IN ('WAITING', 'RUNNING')
+             AND NOT EXISTS (SELECT 1 FROM trials t WHERE t.study_id = studies.id AND t.state IN ('WAITING', 'RUNNING'))
+             AND (stop_reason IS NOT NULL OR (SELECT COUNT(*) FROM trials t WHERE t.study_id = studies.id) >= trials_total)",
+            self.now_text()
+        );
         with_pool!(self, pool => {
-            Ok(sqlx::query(
-                "UPDATE studies SET state = 'COMPLETE', finished_at = $1 WHERE state IN ('WAITING', 'RUNNING')
-                 AND NOT EXISTS (SELECT 1 FROM trials t WHERE t.study_id = studies.id AND t.state IN ('WAITING', 'RUNNING'))
-                 AND (stop_reason IS NOT NULL OR (SELECT COUNT(*) FROM trials t WHERE t.study_id = studies.id) >= trials_total)",
-            )
-            .bind(now())
+            Ok(sqlx::query(&sql)
             .execute(pool)
             .await?
             .rows_affected())
@@ -146,9 +148,12 @@ impl Store {
     /// Cancel a study that has not finished: `Ok(false)` if it had.
     pub async fn cancel(&self, id: i64) -> Result<bool, StoreError> {
         self.study(id).await?;
+        let sql = format!(
+            "UPDATE studies SET state = 'CANCELLED', finished_at = {} WHERE id = $1 AND state IN ('WAITING', 'RUNNING')",
+            self.now_text()
+        );
         let n = with_pool!(self, pool => {
-            sqlx::query("UPDATE studies SET state = 'CANCELLED', finished_at = $1 WHERE id = $2 AND state IN ('WAITING', 'RUNNING')")
-                .bind(now())
+            sqlx::query(&sql)
                 .bind(id)
                 .execute(pool)
                 .await?
@@ -175,6 +180,10 @@ impl Store {
     /// and none is left to suggest (an adaptive study's budget created, or
     /// stopped early).
     pub async fn finish_if_done(&self, id: i64) -> Result<bool, StoreError> {
+        let finish = format!(
+            "UPDATE studies SET state = 'COMPLETE', finished_at = {} WHERE id = $1 AND state IN ('WAITING', 'RUNNING')",
+            self.now_text()
+        );
         with_pool!(self, pool => {
             let r = sqlx::query(
                 "SELECT (SELECT COUNT(*) FROM trials WHERE study_id = $1 AND state IN ('WAITING', 'RUNNING')),
@@ -189,8 +198,7 @@ impl Store {
             let all_made: bool = r.try_get(1)?;
             let left = busy + i64::from(!all_made);
             if left == 0 {
-                sqlx::query("UPDATE studies SET state = 'COMPLETE', finished_at = $1 WHERE id = $2 AND state IN ('WAITING', 'RUNNING')")
-                    .bind(now())
+                sqlx::query(&finish)
                     .bind(id)
                     .execute(pool)
                     .await?;

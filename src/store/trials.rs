@@ -2,7 +2,7 @@
 //! outcomes exactly once, and reading them back (paged and sorted in SQL).
 
 use super::ranks::{open_ranking, write_ranking, Open};
-use super::rows::{now, stored_params, trial_state, Claimed, TrialAttempts, TrialRow};
+use super::rows::{stored_params, trial_state, Claimed, TrialAttempts, TrialRow};
 use super::{Backend, Store, StoreError};
 use crate::study::run::TrialOrders;
 use crate::study::{Artifacts, Outcome};
@@ -65,24 +65,26 @@ impl Store {
             Backend::Postgres(_) => "FOR UPDATE OF t SKIP LOCKED",
         };
         let sql = format!(
-            "UPDATE trials SET state = 'RUNNING', started_at = $1, heartbeat_at = $1, worker = $2, attempts = attempts + 1
+            "UPDATE trials SET state = 'RUNNING', started_at = {now}, heartbeat_at = {now}, worker = $1, attempts = attempts + 1
              WHERE id IN (SELECT t.id FROM trials t JOIN studies s ON s.id = t.study_id
-                          WHERE t.state = 'WAITING' AND s.state IN ('WAITING', 'RUNNING') AND ($3 = 0 OR t.study_id = $3)
-                          ORDER BY t.study_id, t.number LIMIT $4 {lock})
-             RETURNING study_id, number, params"
+                          WHERE t.state = 'WAITING' AND s.state IN ('WAITING', 'RUNNING') AND ($2 = 0 OR t.study_id = $2)
+                          ORDER BY t.study_id, t.number LIMIT $3 {lock})
+             RETURNING study_id, number, params, started_at",
+            now = self.now_text()
         );
-        let stamp = now();
         let mut out: Vec<Claimed> = with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
             let rows = sqlx::query(&sql)
-                .bind(&stamp)
                 .bind(worker)
                 .bind(only.unwrap_or(0))
                 .bind(limit as i64)
                 .fetch_all(&mut *tx)
                 .await?;
             let mut out = Vec::with_capacity(rows.len());
+            // The claim's own time, for the studies it starts.
+            let mut stamp: Option<String> = None;
             for r in &rows {
+                stamp = Some(r.try_get(3)?);
                 let params: String = r.try_get(2)?;
                 out.push(Claimed {
                     study_id: r.try_get(0)?,
@@ -96,7 +98,7 @@ impl Store {
                 sqlx::query(
                     "UPDATE studies SET state = 'RUNNING', started_at = COALESCE(started_at, $1) WHERE id = $2 AND state = 'WAITING'",
                 )
-                .bind(&stamp)
+                .bind(stamp.as_deref())
                 .bind(study)
                 .execute(&mut *tx)
                 .await?;
@@ -112,7 +114,6 @@ impl Store {
     /// one transaction. Only trials that `worker` still holds are written
     /// (a claim the reaper gave away is dropped); returns how many were.
     pub async fn complete(&self, worker: &str, batch: &[StudyOutcomes]) -> Result<u64, StoreError> {
-        let finished = now();
         let mut encoded = Vec::new();
         for StudyOutcomes {
             study_id: study,
@@ -155,8 +156,11 @@ impl Store {
             Backend::Sqlite(_) => "",
             Backend::Postgres(_) => "FOR UPDATE",
         };
+        let clock = format!("SELECT {}", self.now_text());
         with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
+            // One time for the batch, the database's.
+            let finished: String = sqlx::query_scalar(&clock).fetch_one(&mut *tx).await?;
             let mut rankings: std::collections::BTreeMap<i64, Option<Open>> = Default::default();
             for study in &ranked_studies {
                 let open = open_ranking!(tx, lock, *study);

@@ -1,7 +1,7 @@
 //! The `workers` table: registration, heartbeats, the live-worker list;
 //! and this process's identity as a worker.
 
-use super::rows::{now, time, WorkerRow};
+use super::rows::{time, WorkerRow};
 use super::{Backend, Store, StoreError};
 use sqlx::Row;
 use std::time::Duration;
@@ -40,18 +40,18 @@ impl Store {
         threads: usize,
         stale_after: Duration,
     ) -> Result<(), StoreError> {
-        let stamp = now();
+        let sql = format!(
+            "INSERT INTO workers (name, host, pid, threads, started_at, heartbeat_at, stale_after_s) VALUES ($1, $2, $3, $4, {now}, {now}, $5)
+             ON CONFLICT (name) DO UPDATE SET host = excluded.host, pid = excluded.pid, threads = excluded.threads,
+             started_at = excluded.started_at, heartbeat_at = excluded.heartbeat_at, stale_after_s = excluded.stale_after_s",
+            now = self.now_text()
+        );
         with_pool!(self, pool => {
-            sqlx::query(
-                "INSERT INTO workers (name, host, pid, threads, started_at, heartbeat_at, stale_after_s) VALUES ($1, $2, $3, $4, $5, $5, $6)
-                 ON CONFLICT (name) DO UPDATE SET host = excluded.host, pid = excluded.pid, threads = excluded.threads,
-                 started_at = excluded.started_at, heartbeat_at = excluded.heartbeat_at, stale_after_s = excluded.stale_after_s",
-            )
+            sqlx::query(&sql)
             .bind(name)
             .bind(host_key())
             .bind(std::process::id() as i64)
             .bind(threads as i64)
-            .bind(&stamp)
             .bind(stale_after.as_secs_f64())
             .execute(pool)
             .await?;
@@ -61,9 +61,10 @@ impl Store {
 
     /// Refresh the heartbeat of a worker and of every trial it runs.
     pub async fn heartbeat(&self, worker: &str) -> Result<(), StoreError> {
-        let stamp = now();
+        let clock = format!("SELECT {}", self.now_text());
         with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
+            let stamp: String = sqlx::query_scalar(&clock).fetch_one(&mut *tx).await?;
             sqlx::query("UPDATE trials SET heartbeat_at = $1 WHERE state = 'RUNNING' AND worker = $2")
                 .bind(&stamp)
                 .bind(worker)
@@ -81,15 +82,18 @@ impl Store {
 
     /// Workers with a heartbeat in the last `within`, newest first.
     pub async fn workers(&self, within: Duration) -> Result<Vec<WorkerRow>, StoreError> {
-        // Every process that ever ran trials has a row; only live ones are
-        // read. (SQLite reads DOUBLE PRECISION as REAL.)
-        let cutoff = time(&now())? - within.as_secs_f64();
+        // Every process that ever ran trials has a row (until pruned); only
+        // live ones are read, by the database's clock. (SQLite reads DOUBLE
+        // PRECISION as REAL.)
+        let sql = format!(
+            "SELECT name, host, pid, threads, started_at, heartbeat_at, trials_done,
+                    {now} - CAST(heartbeat_at AS DOUBLE PRECISION) AS age FROM workers
+             WHERE CAST(heartbeat_at AS DOUBLE PRECISION) >= {now} - $1 ORDER BY name",
+            now = self.now_s()
+        );
         with_pool!(self, pool => {
-            let rows = sqlx::query(
-                "SELECT name, host, pid, threads, started_at, heartbeat_at, trials_done FROM workers
-                 WHERE CAST(heartbeat_at AS DOUBLE PRECISION) >= $1 ORDER BY name",
-            )
-            .bind(cutoff)
+            let rows = sqlx::query(&sql)
+            .bind(within.as_secs_f64())
             .fetch_all(pool)
             .await?;
             rows.iter()
@@ -102,6 +106,7 @@ impl Store {
                         started_at: time(r.try_get(4)?)?,
                         heartbeat_at: time(r.try_get(5)?)?,
                         trials_done: r.try_get(6)?,
+                        heartbeat_age_s: r.try_get::<f64, _>(7)?.max(0.0),
                     })
                 })
                 .collect()

@@ -18,6 +18,12 @@ pub fn log_reaped(r: Reaped) {
             r.failed
         );
     }
+    if r.pruned > 0 {
+        tracing::info!(
+            "reaper: {} worker rows silent for longer than the retention removed",
+            r.pruned
+        );
+    }
 }
 
 /// Reap every `REAP_EVERY` until the task is dropped.

@@ -38,6 +38,7 @@ pub fn work(args: WorkArgs) -> Result<(), CliError> {
     opts.reap = ReapPolicy {
         stale_after: Duration::from_secs_f64(args.stale_after_s),
         max_attempts: args.max_attempts,
+        ..ReapPolicy::default()
     };
     init_logs();
     let report = runtime(1)?.block_on(run_worker(&args.db, opts))?;

@@ -114,11 +114,8 @@ pub async fn index(State(state): State<AppState>) -> Result<Html<String>, ApiErr
         body.push_str("<p>No worker has sent a heartbeat in the last minute.</p>");
     } else {
         body.push_str("<table><tr><th>worker</th><th>threads</th><th>trials done</th><th>last heartbeat</th></tr>");
-        let now = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0.0, |d| d.as_secs_f64());
         for w in &workers {
-            let ago = now - w.heartbeat_at;
+            let ago = w.heartbeat_age_s;
             let _ = write!(
                 body,
                 "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.0} s ago</td></tr>",
