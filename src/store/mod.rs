@@ -101,8 +101,10 @@ impl StoreError {
 
 fn transient(e: &sqlx::Error) -> bool {
     match e {
-        sqlx::Error::Io(_)
-        | sqlx::Error::PoolTimedOut
+        // A TLS refusal (a certificate that does not verify, a handshake
+        // alert) arrives as malformed data: retrying cannot mend it.
+        sqlx::Error::Io(e) => e.kind() != std::io::ErrorKind::InvalidData,
+        sqlx::Error::PoolTimedOut
         | sqlx::Error::PoolClosed
         | sqlx::Error::WorkerCrashed
         | sqlx::Error::Protocol(_) => true,
@@ -333,6 +335,11 @@ mod tests {
         }
         assert!(StoreError::Sqlx(sqlx::Error::PoolTimedOut).is_transient());
         assert!(StoreError::Sqlx(sqlx::Error::Io(std::io::Error::other("reset"))).is_transient());
+        let refused = std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "invalid peer certificate: UnknownIssuer",
+        );
+        assert!(!StoreError::Sqlx(sqlx::Error::Io(refused)).is_transient());
         assert!(!StoreError::Sqlx(sqlx::Error::RowNotFound).is_transient());
         assert!(!StoreError::Url("mysql://x".into()).is_transient());
         let missing = StoreError::NotFound {

@@ -46,10 +46,19 @@ impl Pg {
                 owned: false,
             });
         }
+        Self::own(test, |_| pg_opts.to_string())
+    }
+
+    /// A server of this test's own, always (not `.ci/run`'s): `prepare`
+    /// may write files into its (new, empty) directory and returns the
+    /// server options. `None` as for [`Pg::get`].
+    pub fn own(test: &str, prepare: impl FnOnce(&std::path::Path) -> String) -> Option<Pg> {
         // Under the system's temp directory, which the `postgres` user can
         // reach (a checkout under /root may not be).
         let dir = std::env::temp_dir().join(format!("feedopt-pg-{test}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let pg_opts = prepare(&dir);
         let out = Command::new("bash")
             .arg(script())
             .arg("start")
