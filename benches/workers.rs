@@ -30,6 +30,9 @@ fn spec(trials: usize) -> StudySpec {
     .unwrap()
 }
 
+/// Trials of the database-only part, per configuration.
+const DB_TRIALS: usize = 6400;
+
 fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
@@ -47,7 +50,15 @@ fn main() {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     println!("machine: {cores} cores; PostgreSQL on loopback, fsync on");
 
-    // 1. Worker processes.
+    // 1. Worker processes (WORKERS_DB_ONLY=1 skips them).
+    if std::env::var_os("WORKERS_DB_ONLY").is_none() {
+        processes(&pg, &rt, cores);
+    }
+    database_only(&pg, &rt);
+    std::thread::sleep(Duration::from_millis(10));
+}
+
+fn processes(pg: &pg::Pg, rt: &tokio::runtime::Runtime, cores: usize) {
     let n_trials = 160;
     let mut base = 0.0;
     for workers in [1usize, 2, 4] {
@@ -110,8 +121,10 @@ fn main() {
         summary.completed as f64 / summary.wall_s
     );
     std::fs::remove_dir_all(dir).ok();
+}
 
-    // 2. The database's cost per trial, without evaluation.
+/// 2. The database's cost per trial, without evaluation.
+fn database_only(pg: &pg::Pg, rt: &tokio::runtime::Runtime) {
     let s = spec(1);
     let one = sample(&s).remove(0);
     let Outcome::Complete {
@@ -138,13 +151,15 @@ fn main() {
         (4, 8, true),
         (1, 8, false),
         (4, 8, false),
+        (4, 32, true),
+        (4, 64, true),
     ] {
         let outcome = if plots { full.clone() } else { bare.clone() };
         let url = pg.database(&format!("bench_db_{clients}_{batch}_{plots}"));
-        let per_client = 1600 / clients;
+        let per_client = DB_TRIALS / clients;
         let results = rt.block_on(async {
             let store = Store::open(&url).await.unwrap();
-            let big = spec(1600);
+            let big = spec(DB_TRIALS);
             let id = store.create_study(&big, &sample(&big)).await.unwrap();
             let started = Instant::now();
             let tasks: Vec<_> = (0..clients)
@@ -203,7 +218,7 @@ fn main() {
         println!(
             "database only, {clients} client(s), batches of {batch}, {}: claim p50 {:.2} ms p99 {:.2} ms; \
              write p50 {:.2} ms p99 {:.2} ms; {:.3} ms of database latency per trial; {:.0} trials/s handed out and written",
-            if plots { "with plot data" } else { "no plot data" },
+            if plots { "plot data of the leaders" } else { "no plot data" },
             quantile(&claims, 0.5),
             quantile(&claims, 0.99),
             quantile(&writes, 0.5),
@@ -212,5 +227,4 @@ fn main() {
             n as f64 / wall
         );
     }
-    std::thread::sleep(Duration::from_millis(10));
 }

@@ -267,7 +267,7 @@ pub struct WorkArgs {
     /// Name in the trials and workers tables, 1 to 200 characters (default HOST-PID); unique per process
     #[arg(long = "worker-id", value_parser = worker_id)]
     pub worker_id: Option<String>,
-    /// Trials per claim (default 8 per thread)
+    /// Trials per claim (default: 0.5 s of work per thread, from the cost of the trials last written; 8 to 64 per thread)
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub batch: Option<u32>,
     /// A trial whose heartbeat is older than this is re-queued, 1..=86400 s

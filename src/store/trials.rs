@@ -16,6 +16,10 @@ pub struct StudyOutcomes {
     pub outcomes: Vec<(i64, Outcome)>,
 }
 
+/// Completed trials written by one statement, at most (3 parameters each:
+/// well inside both backends' limits on parameters).
+const WRITE_CHUNK: usize = 256;
+
 /// Write a trial's plot data (replacing any) inside `$tx`.
 macro_rules! insert_artifacts {
     ($tx:expr, $trial:expr, $artifacts:expr) => {{
@@ -157,69 +161,99 @@ impl Store {
             Backend::Postgres(_) => "FOR UPDATE",
         };
         let clock = format!("SELECT {}", self.now_text());
+        // The completed trials of each study, in chunks: one UPDATE each.
+        let mut chunks: Vec<(i64, Vec<(i64, &str, f64)>)> = Vec::new();
+        for (study, number, result, wall_ms) in &encoded {
+            let Ok((metrics_json, _, _)) = result else {
+                continue;
+            };
+            let row = (*number, metrics_json.as_str(), *wall_ms);
+            match chunks.last_mut() {
+                Some((s, rows)) if s == study && rows.len() < WRITE_CHUNK => rows.push(row),
+                _ => chunks.push((*study, vec![row])),
+            }
+        }
         with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
             // One time for the batch, the database's.
             let finished: String = sqlx::query_scalar(&clock).fetch_one(&mut *tx).await?;
+            // First the trials' rows, each locked by its own writer only;
+            // the studies' rows, which every writer of a study updates,
+            // are locked last (in id order), so that they are held for the
+            // shortest time: writers of one study queue only for the
+            // ranking, the progress and the commit.
+            let mut written: std::collections::HashMap<(i64, i64), i64> = Default::default();
+            for (study, rows) in &chunks {
+                // (SQLite names no VALUES columns: a union of selects.)
+                let tuples: Vec<String> = (0..rows.len())
+                    .map(|n| {
+                        format!(
+                            "SELECT CAST(${} AS BIGINT) AS number, CAST(${} AS TEXT) AS metrics, CAST(${} AS DOUBLE PRECISION) AS wall_ms",
+                            4 + 3 * n,
+                            5 + 3 * n,
+                            6 + 3 * n
+                        )
+                    })
+                    .collect();
+                let sql = format!(
+                    "UPDATE trials SET state = 'COMPLETE', metrics = v.metrics, error = NULL, wall_ms = v.wall_ms, finished_at = $1
+                     FROM ({}) AS v
+                     WHERE trials.study_id = $2 AND trials.number = v.number AND trials.state = 'RUNNING' AND trials.worker = $3
+                     RETURNING trials.number, trials.id",
+                    tuples.join(" UNION ALL ")
+                );
+                let mut q = sqlx::query(&sql).bind(&finished).bind(study).bind(worker);
+                for (number, metrics_json, wall_ms) in rows {
+                    q = q.bind(number).bind(*metrics_json).bind(wall_ms);
+                }
+                for r in q.fetch_all(&mut *tx).await? {
+                    written.insert((*study, r.try_get(0)?), r.try_get(1)?);
+                }
+            }
+            let mut progress: std::collections::BTreeMap<i64, (i64, i64)> = Default::default();
+            for (study, number, result, wall_ms) in &encoded {
+                if let Err(error) = result {
+                    let n = sqlx::query(
+                        "UPDATE trials SET state = 'FAIL', error = $1, wall_ms = $2, finished_at = $3
+                         WHERE study_id = $4 AND number = $5 AND state = 'RUNNING' AND worker = $6",
+                    )
+                    .bind(error)
+                    .bind(wall_ms)
+                    .bind(&finished)
+                    .bind(study)
+                    .bind(number)
+                    .bind(worker)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+                    if n == 1 {
+                        let e = progress.entry(*study).or_default();
+                        e.0 += 1;
+                        e.1 += 1;
+                    }
+                }
+            }
             let mut rankings: std::collections::BTreeMap<i64, Option<Open>> = Default::default();
             for study in &ranked_studies {
                 let open = open_ranking!(tx, lock, *study);
                 rankings.insert(*study, open);
             }
-            let mut progress: std::collections::BTreeMap<i64, (i64, i64)> = Default::default();
-            for (study, number, result, wall_ms) in &encoded {
-                let written = match result {
-                    Ok((metrics_json, metrics, artifacts)) => {
-                        let trial: Option<i64> = sqlx::query(
-                            "UPDATE trials SET state = 'COMPLETE', metrics = $1, error = NULL, wall_ms = $2, finished_at = $3
-                             WHERE study_id = $4 AND number = $5 AND state = 'RUNNING' AND worker = $6 RETURNING id",
-                        )
-                        .bind(metrics_json)
-                        .bind(wall_ms)
-                        .bind(&finished)
-                        .bind(study)
-                        .bind(number)
-                        .bind(worker)
-                        .fetch_optional(&mut *tx)
-                        .await?
-                        .map(|r| r.try_get(0))
-                        .transpose()?;
-                        if let Some(trial) = trial {
-                            // A study ranked as it is written keeps the plot
-                            // data of the trials that lead (or of all, if
-                            // its spec says so); an older study keeps all.
-                            let keep = match rankings.get_mut(study) {
-                                Some(Some(open)) => open.offer(*number, metrics),
-                                _ => true,
-                            };
-                            if keep {
-                                insert_artifacts!(tx, trial, artifacts);
-                            }
-                        }
-                        trial.map(|_| (1, 0))
-                    }
-                    Err(error) => {
-                        let n = sqlx::query(
-                            "UPDATE trials SET state = 'FAIL', error = $1, wall_ms = $2, finished_at = $3
-                             WHERE study_id = $4 AND number = $5 AND state = 'RUNNING' AND worker = $6",
-                        )
-                        .bind(error)
-                        .bind(wall_ms)
-                        .bind(&finished)
-                        .bind(study)
-                        .bind(number)
-                        .bind(worker)
-                        .execute(&mut *tx)
-                        .await?
-                        .rows_affected();
-                        (n == 1).then_some((1, 1))
-                    }
+            // In the batch's order, as they were offered before.
+            for (study, number, result, _) in &encoded {
+                let (Ok((_, metrics, artifacts)), Some(trial)) = (result, written.get(&(*study, *number))) else {
+                    continue;
                 };
-                if let Some((d, f)) = written {
-                    let e = progress.entry(*study).or_default();
-                    e.0 += d;
-                    e.1 += f;
+                // A study ranked as it is written keeps the plot data of
+                // the trials that lead (or of all, if its spec says so);
+                // an older study keeps all.
+                let keep = match rankings.get_mut(study) {
+                    Some(Some(open)) => open.offer(*number, metrics),
+                    _ => true,
+                };
+                if keep {
+                    insert_artifacts!(tx, *trial, artifacts);
                 }
+                progress.entry(*study).or_default().0 += 1;
             }
             for (study, open) in &rankings {
                 if let Some(open) = open {

@@ -42,8 +42,11 @@ pub struct WorkOptions {
     /// Name in `trials.worker` and `workers.name`; unique per process.
     pub name: String,
     pub threads: usize,
-    /// Trials per claim.
+    /// Trials per claim (the first claim's, when `batch_auto`).
     pub batch: usize,
+    /// Size each claim by the cost of the trials last written
+    /// ([`auto_batch`]), instead of `batch` always.
+    pub batch_auto: bool,
     /// Only this study, until it is finished or cancelled; else any study,
     /// until stopped.
     pub only: Option<i64>,
@@ -60,6 +63,27 @@ pub struct WorkOptions {
     pub pool: Option<Arc<rayon::ThreadPool>>,
 }
 
+/// The work a claim sized by cost holds per thread: large beside a claim
+/// and a write (a few ms), small beside a deadline, and what a killed
+/// worker can cost at most.
+pub const BATCH_WORK: Duration = Duration::from_millis(500);
+
+/// Trials per claim for `threads` threads whose trials took `mean_trial_ms`
+/// each: [`BATCH_WORK`] of them per thread, 8 to 64 per thread (8 when the
+/// cost is unknown). With 10 ms trials a worker claims and writes 50 per
+/// thread at a time, so that four workers' writes reach about 8000 trials/s
+/// on one PostgreSQL server where 8 per thread reach 2500 (the workers
+/// bench).
+pub fn auto_batch(threads: usize, mean_trial_ms: f64) -> usize {
+    let per_thread = BATCH_WORK.as_secs_f64() * 1e3 / mean_trial_ms;
+    let per_thread = if per_thread.is_finite() && per_thread > 0.0 {
+        per_thread.ceil().clamp(8.0, 64.0) as usize
+    } else {
+        8
+    };
+    threads.max(1) * per_thread
+}
+
 impl WorkOptions {
     pub fn new(threads: usize) -> Self {
         let threads = threads.max(1);
@@ -67,6 +91,7 @@ impl WorkOptions {
             name: default_worker_name(),
             threads,
             batch: threads * 8,
+            batch_auto: true,
             only: None,
             exit_when_idle: false,
             poll: Duration::from_millis(500),
@@ -282,6 +307,7 @@ async fn work_loop(
 ) -> Result<(), StoreError> {
     let mut specs: HashMap<i64, Result<Arc<StudySpec>, String>> = HashMap::new();
     let mut last_reap: Option<Instant> = None;
+    let mut claim_size = opts.batch;
     loop {
         if *stop.borrow() {
             return Ok(());
@@ -314,7 +340,7 @@ async fn work_loop(
         report.requeued += own.requeued;
         report.reaped_failed += own.failed;
         let Some(claimed) = retry("claim", stop, report, || {
-            store.claim(opts.only, opts.batch, &opts.name)
+            store.claim(opts.only, claim_size, &opts.name)
         })
         .await?
         else {
@@ -425,11 +451,41 @@ async fn work_loop(
             })
             .await?;
         }
+        if opts.batch_auto {
+            let walls: Vec<f64> = batch
+                .iter()
+                .flat_map(|b| &b.outcomes)
+                .map(|(_, o)| match o {
+                    Outcome::Complete { wall_ms, .. } | Outcome::Failed { wall_ms, .. } => *wall_ms,
+                })
+                .collect();
+            let mean = walls.iter().sum::<f64>() / walls.len() as f64;
+            claim_size = auto_batch(opts.threads, mean);
+        }
         report.trials_written += written;
         report.batches += 1;
         on_batch(BatchDone {
             written,
             studies: batch.len(),
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::auto_batch;
+
+    #[test]
+    fn claims_hold_half_a_second_of_work_a_thread_within_8_to_64() {
+        // 500 ms / 10 ms = 50 a thread; 500 / 80 = 6.25, raised to 8;
+        // 500 / 1 = 500, capped at 64; unknown costs claim 8 a thread.
+        assert_eq!(auto_batch(1, 10.0), 50);
+        assert_eq!(auto_batch(4, 10.0), 200);
+        assert_eq!(auto_batch(2, 80.0), 16);
+        assert_eq!(auto_batch(1, 1.0), 64);
+        // (Trials failed before they ran take 0 ms: no cost known.)
+        assert_eq!(auto_batch(1, 0.0), 8);
+        assert_eq!(auto_batch(1, f64::NAN), 8);
+        assert_eq!(auto_batch(0, 30.0), 17);
     }
 }

@@ -32,6 +32,7 @@ pub fn work(args: WorkArgs) -> Result<(), CliError> {
     }
     if let Some(b) = args.batch {
         opts.batch = b as usize;
+        opts.batch_auto = false;
     }
     opts.exit_when_idle = args.exit_when_idle;
     opts.poll = Duration::from_millis(args.poll_ms);
@@ -60,11 +61,18 @@ async fn run_worker(db: &str, opts: WorkOptions) -> Result<WorkReport, CliError>
     let Some(store) = worker::open_when_up(db, stop.clone()).await? else {
         return Ok(WorkReport::default());
     };
+    let batches = if opts.batch_auto {
+        format!(
+            "batches of {} at first, then 0.5 s of work a thread",
+            opts.batch
+        )
+    } else {
+        format!("batches of {}", opts.batch)
+    };
     tracing::info!(
-        "worker {} on {} threads, batches of {}, database {shown} ({})",
+        "worker {} on {} threads, {batches}, database {shown} ({})",
         opts.name,
         opts.threads,
-        opts.batch,
         store.backend()
     );
     let report = worker::work(&store, &opts, stop, |_| {}).await?;
