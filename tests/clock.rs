@@ -107,16 +107,14 @@ fn slow_study(trials: usize) -> StudySpec {
         .spec()
 }
 
-fn running(store: &Store, id: i64) -> impl std::future::Future<Output = usize> + '_ {
-    async move {
-        store
-            .trials(id)
-            .await
-            .unwrap()
-            .iter()
-            .filter(|t| t.state == TrialState::Running)
-            .count()
-    }
+async fn running(store: &Store, id: i64) -> usize {
+    store
+        .trials(id)
+        .await
+        .unwrap()
+        .iter()
+        .filter(|t| t.state == TrialState::Running)
+        .count()
 }
 
 #[test]

@@ -16,6 +16,9 @@ pub struct StudyOutcomes {
     pub outcomes: Vec<(i64, Outcome)>,
 }
 
+/// A completed trial's row as written: (number, metrics JSON, wall ms).
+type Written<'a> = (i64, &'a str, f64);
+
 /// Completed trials written by one statement, at most (3 parameters each:
 /// well inside both backends' limits on parameters).
 const WRITE_CHUNK: usize = 256;
@@ -162,7 +165,7 @@ impl Store {
         };
         let clock = format!("SELECT {}", self.now_text());
         // The completed trials of each study, in chunks: one UPDATE each.
-        let mut chunks: Vec<(i64, Vec<(i64, &str, f64)>)> = Vec::new();
+        let mut chunks: Vec<(i64, Vec<Written>)> = Vec::new();
         for (study, number, result, wall_ms) in &encoded {
             let Ok((metrics_json, _, _)) = result else {
                 continue;
