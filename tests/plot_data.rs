@@ -200,7 +200,7 @@ fn exports_stream_in_pages_and_equal_the_whole_study() {
     let n = 2500usize;
     let id = rt.block_on(async {
         let store = Store::open(&url).await.unwrap();
-        let (id, spec) = synthetic_study(&store, n).await;
+        let (id, spec) = common::synthetic::study(&store, n).await;
         let trials = store.trials(id).await.unwrap();
         assert_eq!(trials.len(), n);
         let row = store.study(id).await.unwrap();
@@ -286,59 +286,6 @@ fn dechunk(body: &str) -> String {
     out
 }
 
-/// A study of `n` random designs whose results are written as a worker
-/// writes them but made up (TE RMS from the helix and grade, cost from the
-/// grade, every 97th failed), without simulating.
-async fn synthetic_study(store: &Store, n: usize) -> (i64, StudySpec) {
-    use feedopt::store::StudyOutcomes;
-    use feedopt::study::{Metrics, Outcome};
-    let spec: StudySpec =
-        serde_json::from_str(&SpecBuilder::new(n).sampler("random").json()).unwrap();
-    let id = store.create_study(&spec, &sample(&spec)).await.unwrap();
-    loop {
-        let claimed = store.claim(Some(id), 500, "w").await.unwrap();
-        if claimed.is_empty() {
-            break;
-        }
-        let outcomes = claimed
-            .iter()
-            .map(|c| {
-                let h = c.params["helix_deg"];
-                let outcome = if c.number % 97 == 5 {
-                    Outcome::Failed {
-                        error: "synthetic \"failure\"".into(),
-                        wall_ms: 1.0,
-                    }
-                } else {
-                    let mut m = Metrics::new();
-                    m.insert(
-                        "te_rms_um".into(),
-                        (h * 7.3).sin().abs() * 10.0 + c.params["grade"],
-                    );
-                    m.insert("cost".into(), 200.0 - 20.0 * c.params["grade"]);
-                    // A metric only some trials have: still a column.
-                    if c.number % 3 == 0 {
-                        m.insert("kv_per_s".into(), h);
-                    }
-                    Outcome::Complete {
-                        metrics: m,
-                        artifacts: Default::default(),
-                        wall_ms: 2.5,
-                    }
-                };
-                (c.number, outcome)
-            })
-            .collect();
-        let batch = [StudyOutcomes {
-            study_id: id,
-            outcomes,
-        }];
-        store.complete("w", &batch).await.unwrap();
-    }
-    store.finish_if_done(id).await.unwrap();
-    (id, spec)
-}
-
 /// A study past the point-by-point limit is drawn as densities: the page
 /// stays small, says how many trials each plot holds, and draws the front.
 #[test]
@@ -349,7 +296,7 @@ fn a_large_study_page_draws_densities_of_every_trial() {
     let n = 6000;
     let id = rt.block_on(async {
         let store = Store::open(&url).await.unwrap();
-        synthetic_study(&store, n).await.0
+        common::synthetic::study(&store, n).await.0
     });
     let failed = (0..n).filter(|k| k % 97 == 5).count();
     let (mut server, addr, _) = spawn_serve(&["--db", &url, "--no-local-workers"], None);

@@ -141,7 +141,13 @@ enum Backend {
 #[derive(Debug, Clone)]
 pub struct Store {
     backend: Backend,
+    /// Each study's first two objectives' metrics, as read once (a spec
+    /// never changes): which values go to the typed objective columns.
+    objectives: std::sync::Arc<std::sync::Mutex<std::collections::HashMap<i64, Objectives>>>,
 }
+
+/// The metrics of a study's first two objectives.
+type Objectives = std::sync::Arc<[Option<String>; 2]>;
 
 /// CREATE DATABASE for a URL whose database does not exist yet; another
 /// process creating it at the same moment is not an error.
@@ -249,7 +255,10 @@ impl Store {
         } else {
             return Err(StoreError::Url(url.chars().take(80).collect()));
         };
-        Ok(Self { backend })
+        Ok(Self {
+            backend,
+            objectives: Default::default(),
+        })
     }
 
     /// "sqlite" or "postgres".

@@ -16,10 +16,11 @@ pub struct StudyOutcomes {
     pub outcomes: Vec<(i64, Outcome)>,
 }
 
-/// A completed trial's row as written: (number, metrics JSON, wall ms).
-type Written<'a> = (i64, &'a str, f64);
+/// A completed trial's row as written: (number, metrics JSON, wall ms,
+/// the values of its study's first two objectives).
+type Written<'a> = (i64, &'a str, f64, [Option<f64>; 2]);
 
-/// Completed trials written by one statement, at most (3 parameters each:
+/// Completed trials written by one statement, at most (5 parameters each:
 /// well inside both backends' limits on parameters).
 const WRITE_CHUNK: usize = 256;
 
@@ -43,7 +44,25 @@ macro_rules! insert_artifacts {
     }};
 }
 
+/// The typed objective columns, by the objective's place in its spec.
+const OBJECTIVE_COLUMNS: [&str; 2] = ["objective_0", "objective_1"];
+
 impl Store {
+    /// Study `id`'s first two objectives' metrics (read once, then kept).
+    async fn objectives_of(&self, id: i64) -> Result<super::Objectives, StoreError> {
+        if let Some(o) = self.objectives.lock().expect("objectives cache").get(&id) {
+            return Ok(o.clone());
+        }
+        let spec = self.study(id).await?.spec()?;
+        let names =
+            std::sync::Arc::new([0, 1].map(|k| spec.objectives.get(k).map(|o| o.metric.clone())));
+        self.objectives
+            .lock()
+            .expect("objectives cache")
+            .insert(id, names.clone());
+        Ok(names)
+    }
+
     /// A metric's value as a number, from the stored JSON text: the SQL
     /// expression (its key bound as `$2`) and the key to bind.
     fn metric_value(&self, metric: &str) -> (&'static str, String) {
@@ -164,13 +183,26 @@ impl Store {
             Backend::Postgres(_) => "FOR UPDATE",
         };
         let clock = format!("SELECT {}", self.now_text());
+        let mut objectives = std::collections::HashMap::new();
+        for &study in &ranked_studies {
+            objectives.insert(study, self.objectives_of(study).await?);
+        }
         // The completed trials of each study, in chunks: one UPDATE each.
         let mut chunks: Vec<(i64, Vec<Written>)> = Vec::new();
         for (study, number, result, wall_ms) in &encoded {
-            let Ok((metrics_json, _, _)) = result else {
+            let Ok((metrics_json, metrics, _)) = result else {
                 continue;
             };
-            let row = (*number, metrics_json.as_str(), *wall_ms);
+            // Not finite is not stored (as in the JSON, where it is null).
+            let typed = objectives.get(study).map_or([None, None], |names| {
+                std::array::from_fn(|k| {
+                    names[k]
+                        .as_ref()
+                        .and_then(|m| metrics.get(m).copied())
+                        .filter(|v| v.is_finite())
+                })
+            });
+            let row = (*number, metrics_json.as_str(), *wall_ms, typed);
             match chunks.last_mut() {
                 Some((s, rows)) if s == study && rows.len() < WRITE_CHUNK => rows.push(row),
                 _ => chunks.push((*study, vec![row])),
@@ -190,24 +222,29 @@ impl Store {
                 // (SQLite names no VALUES columns: a union of selects.)
                 let tuples: Vec<String> = (0..rows.len())
                     .map(|n| {
+                        let p = 4 + 5 * n;
                         format!(
-                            "SELECT CAST(${} AS BIGINT) AS number, CAST(${} AS TEXT) AS metrics, CAST(${} AS DOUBLE PRECISION) AS wall_ms",
-                            4 + 3 * n,
-                            5 + 3 * n,
-                            6 + 3 * n
+                            "SELECT CAST(${} AS BIGINT) AS number, CAST(${} AS TEXT) AS metrics, CAST(${} AS DOUBLE PRECISION) AS wall_ms,
+                             CAST(${} AS DOUBLE PRECISION) AS o0, CAST(${} AS DOUBLE PRECISION) AS o1",
+                            p,
+                            p + 1,
+                            p + 2,
+                            p + 3,
+                            p + 4
                         )
                     })
                     .collect();
                 let sql = format!(
-                    "UPDATE trials SET state = 'COMPLETE', metrics = v.metrics, error = NULL, wall_ms = v.wall_ms, finished_at = $1
+                    "UPDATE trials SET state = 'COMPLETE', metrics = v.metrics, error = NULL, wall_ms = v.wall_ms, finished_at = $1,
+                     objective_0 = v.o0, objective_1 = v.o1
                      FROM ({}) AS v
                      WHERE trials.study_id = $2 AND trials.number = v.number AND trials.state = 'RUNNING' AND trials.worker = $3
                      RETURNING trials.number, trials.id",
                     tuples.join(" UNION ALL ")
                 );
                 let mut q = sqlx::query(&sql).bind(&finished).bind(study).bind(worker);
-                for (number, metrics_json, wall_ms) in rows {
-                    q = q.bind(number).bind(*metrics_json).bind(wall_ms);
+                for (number, metrics_json, wall_ms, [o0, o1]) in rows {
+                    q = q.bind(number).bind(*metrics_json).bind(wall_ms).bind(o0).bind(o1);
                 }
                 for r in q.fetch_all(&mut *tx).await? {
                     written.insert((*study, r.try_get(0)?), r.try_get(1)?);
@@ -324,6 +361,14 @@ impl Store {
         desc: bool,
     ) -> Result<(i64, Vec<TrialRow>), StoreError> {
         let dir = if desc { "DESC" } else { "ASC" };
+        if let Some(m) = metric {
+            let names = self.objectives_of(id).await?;
+            if let Some(k) = names.iter().position(|n| n.as_deref() == Some(m)) {
+                return self
+                    .objective_page(id, OBJECTIVE_COLUMNS[k], offset, limit, dir)
+                    .await;
+            }
+        }
         // The metric's value as a number, from the stored JSON text.
         let (value, key) = match metric {
             Some(m) => {
@@ -364,6 +409,54 @@ impl Store {
             .fetch_all(pool)
             .await?;
             let page = rows.iter().map(|r| trial_row!(r)).collect::<Result<Vec<_>, _>>()?;
+            Ok((total, page))
+        })
+    }
+
+    /// A page sorted by one of the study's first two objectives, read
+    /// through its typed column's index: the trials with a value in `dir`
+    /// order (ties by number), then those without (failed, not yet done)
+    /// by number; the same order as the JSON sort of any other metric.
+    async fn objective_page(
+        &self,
+        id: i64,
+        column: &str,
+        offset: usize,
+        limit: usize,
+        dir: &str,
+    ) -> Result<(i64, Vec<TrialRow>), StoreError> {
+        let total = self.trials_count(id).await?;
+        let valued = format!(
+            "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 AND {column} IS NOT NULL
+             ORDER BY {column} {dir}, number LIMIT $2 OFFSET $3"
+        );
+        let count =
+            format!("SELECT COUNT(*) FROM trials WHERE study_id = $1 AND {column} IS NOT NULL");
+        let rest = format!(
+            "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 AND {column} IS NULL
+             ORDER BY number LIMIT $2 OFFSET $3"
+        );
+        with_pool!(self, pool => {
+            let rows = sqlx::query(&valued)
+                .bind(id)
+                .bind(limit as i64)
+                .bind(offset as i64)
+                .fetch_all(pool)
+                .await?;
+            let mut page = rows.iter().map(|r| trial_row!(r)).collect::<Result<Vec<_>, _>>()?;
+            if page.len() < limit {
+                // The page runs past the trials with a value.
+                let n: i64 = sqlx::query_scalar(&count).bind(id).fetch_one(pool).await?;
+                let rows = sqlx::query(&rest)
+                    .bind(id)
+                    .bind((limit - page.len()) as i64)
+                    .bind((offset as i64 - n).max(0))
+                    .fetch_all(pool)
+                    .await?;
+                for r in &rows {
+                    page.push(trial_row!(r)?);
+                }
+            }
             Ok((total, page))
         })
     }
