@@ -5,7 +5,12 @@
 //! and times every read, the dashboard page and the export, with the file
 //! size per trial and the server's memory after each.
 //!
-//! Run: cargo bench --bench scale   (SCALE_SIZES="10000 100000 1000000")
+//! Run: cargo bench --bench scale   (SCALE_SIZES="10000 100000 1000000",
+//! SCALE_BACKENDS="sqlite postgres"; PostgreSQL as for the tests: the
+//! server of FEEDOPT_TEST_PG_URL, or a throwaway one with fsync on)
+
+#[path = "../tests/common/pg.rs"]
+mod pg;
 
 use feedopt::store::{Store, StudyOutcomes};
 use feedopt::study::{sample, Artifacts, Metrics, Outcome, StudySpec};
@@ -163,79 +168,122 @@ fn main() {
         .split_whitespace()
         .filter_map(|s| s.parse().ok())
         .collect();
+    let backends = std::env::var("SCALE_BACKENDS").unwrap_or_else(|_| "sqlite".into());
     let rt = tokio::runtime::Runtime::new().expect("a runtime");
     let dir = std::env::temp_dir().join(format!("feedopt-scale-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("a temp dir");
-    println!("SQLite, synthetic trials of a two-objective study (random sampler), feedopt serve on the file:");
-    for n in sizes {
-        let file = dir.join(format!("scale-{n}.db"));
-        let url = format!("sqlite://{}", file.display());
-        let (id, fill_s) = rt.block_on(fill(&url, n));
-        let bytes: u64 = ["", "-wal"]
-            .iter()
-            .filter_map(|x| std::fs::metadata(format!("{}{x}", file.display())).ok())
-            .map(|m| m.len())
-            .sum();
-        println!(
-            "\n{n} trials: filled in {fill_s:.1} s ({:.0} trials/s); file {:.1} MB, {:.2} kB a trial",
-            n as f64 / fill_s,
-            bytes as f64 / 1e6,
-            bytes as f64 / n as f64 / 1e3
-        );
-        let mut server = std::process::Command::new(env!("CARGO_BIN_EXE_feedopt"))
-            .args([
-                "serve",
-                "--bind",
-                "127.0.0.1:0",
-                "--db",
-                &url,
-                "--no-local-workers",
-            ])
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .expect("start feedopt serve");
-        let mut line = String::new();
-        {
-            use std::io::BufRead;
-            let out = server.stdout.take().expect("stdout");
-            std::io::BufReader::new(out).read_line(&mut line).ok();
+    for backend in backends.split_whitespace() {
+        let pg = match backend {
+            "sqlite" => None,
+            "postgres" => match pg::Pg::get_with("scale", "") {
+                Some(pg) => Some(pg),
+                None => {
+                    println!("\nno PostgreSQL server: its half not measured");
+                    continue;
+                }
+            },
+            other => {
+                println!("\nunknown backend '{other}' in SCALE_BACKENDS (sqlite, postgres)");
+                continue;
+            }
+        };
+        match &pg {
+            None => println!("\nSQLite, synthetic trials of a two-objective study (random sampler), feedopt serve on the file:"),
+            Some(_) => println!("\nPostgreSQL on loopback (fsync on unless FEEDOPT_TEST_PG_URL's server says otherwise), the same trials, feedopt serve on it:"),
         }
-        let addr = line
-            .split("http://")
-            .nth(1)
-            .and_then(|s| s.split('/').next())
-            .unwrap_or("127.0.0.1:8080")
-            .to_string();
-        println!("  serve RSS when up: {:.0} MiB", rss_mib(server.id()));
-        println!(
-            "  {:<44} {:>6} {:>10} {:>10} {:>9}",
-            "read", "status", "ms", "kB", "RSS MiB"
-        );
-        let last = n.saturating_sub(100);
-        for path in [
-            format!("/v1/studies/{id}"),
-            format!("/v1/studies/{id}"),
-            format!("/v1/studies/{id}/pareto"),
-            format!("/v1/studies/{id}/trials?limit=100"),
-            format!("/v1/studies/{id}/trials?offset={last}&limit=100"),
-            format!("/v1/studies/{id}/trials?sort=te_rms_um&limit=100"),
-            format!("/studies/{id}"),
-            format!("/studies/{id}"),
-            format!("/v1/studies/{id}/trials.csv"),
-        ] {
-            let (code, secs, size) = get(&addr, &path);
+        for &n in &sizes {
+            let (url, file) = match &pg {
+                None => {
+                    let file = dir.join(format!("scale-{n}.db"));
+                    (format!("sqlite://{}", file.display()), Some(file))
+                }
+                Some(pg) => (pg.database(&format!("feedopt_scale_{n}")), None),
+            };
+            let (id, fill_s) = rt.block_on(fill(&url, n));
+            let bytes: u64 = match &file {
+                Some(file) => ["", "-wal"]
+                    .iter()
+                    .filter_map(|x| std::fs::metadata(format!("{}{x}", file.display())).ok())
+                    .map(|m| m.len())
+                    .sum(),
+                None => rt.block_on(async {
+                    let pool = sqlx::PgPool::connect(&url).await.expect("connect");
+                    let size: i64 =
+                        sqlx::query_scalar("SELECT pg_database_size(current_database())")
+                            .fetch_one(&pool)
+                            .await
+                            .expect("database size");
+                    pool.close().await;
+                    size as u64
+                }),
+            };
             println!(
-                "  {:<44} {code:>6} {:>10.1} {:>10.1} {:>9.0}",
-                path,
-                secs * 1e3,
-                size as f64 / 1e3,
-                rss_mib(server.id())
+                "\n{n} trials: filled in {fill_s:.1} s ({:.0} trials/s); {} {:.1} MB, {:.2} kB a trial",
+                n as f64 / fill_s,
+                if file.is_some() { "file" } else { "database" },
+                bytes as f64 / 1e6,
+                bytes as f64 / n as f64 / 1e3
             );
+            serve_and_read(&url, id, n);
         }
-        let _ = server.kill();
-        let _ = server.wait();
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Start `feedopt serve` on `url` and time every read of study `id`.
+fn serve_and_read(url: &str, id: i64, n: usize) {
+    let mut server = std::process::Command::new(env!("CARGO_BIN_EXE_feedopt"))
+        .args([
+            "serve",
+            "--bind",
+            "127.0.0.1:0",
+            "--db",
+            &url,
+            "--no-local-workers",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start feedopt serve");
+    let mut line = String::new();
+    {
+        use std::io::BufRead;
+        let out = server.stdout.take().expect("stdout");
+        std::io::BufReader::new(out).read_line(&mut line).ok();
+    }
+    let addr = line
+        .split("http://")
+        .nth(1)
+        .and_then(|s| s.split('/').next())
+        .unwrap_or("127.0.0.1:8080")
+        .to_string();
+    println!("  serve RSS when up: {:.0} MiB", rss_mib(server.id()));
+    println!(
+        "  {:<44} {:>6} {:>10} {:>10} {:>9}",
+        "read", "status", "ms", "kB", "RSS MiB"
+    );
+    let last = n.saturating_sub(100);
+    for path in [
+        format!("/v1/studies/{id}"),
+        format!("/v1/studies/{id}"),
+        format!("/v1/studies/{id}/pareto"),
+        format!("/v1/studies/{id}/trials?limit=100"),
+        format!("/v1/studies/{id}/trials?offset={last}&limit=100"),
+        format!("/v1/studies/{id}/trials?sort=te_rms_um&limit=100"),
+        format!("/studies/{id}"),
+        format!("/studies/{id}"),
+        format!("/v1/studies/{id}/trials.csv"),
+    ] {
+        let (code, secs, size) = get(&addr, &path);
+        println!(
+            "  {:<44} {code:>6} {:>10.1} {:>10.1} {:>9.0}",
+            path,
+            secs * 1e3,
+            size as f64 / 1e3,
+            rss_mib(server.id())
+        );
+    }
+    let _ = server.kill();
+    let _ = server.wait();
 }
