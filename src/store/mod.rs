@@ -41,6 +41,7 @@ macro_rules! with_pool {
 mod rows;
 pub mod batches;
 pub mod comparisons;
+mod pages;
 pub mod ranks;
 pub mod reaper;
 pub mod studies;

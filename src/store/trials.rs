@@ -44,12 +44,9 @@ macro_rules! insert_artifacts {
     }};
 }
 
-/// The typed objective columns, by the objective's place in its spec.
-const OBJECTIVE_COLUMNS: [&str; 2] = ["objective_0", "objective_1"];
-
 impl Store {
     /// Study `id`'s first two objectives' metrics (read once, then kept).
-    async fn objectives_of(&self, id: i64) -> Result<super::Objectives, StoreError> {
+    pub(super) async fn objectives_of(&self, id: i64) -> Result<super::Objectives, StoreError> {
         if let Some(o) = self.objectives.lock().expect("objectives cache").get(&id) {
             return Ok(o.clone());
         }
@@ -61,18 +58,6 @@ impl Store {
             .expect("objectives cache")
             .insert(id, names.clone());
         Ok(names)
-    }
-
-    /// A metric's value as a number, from the stored JSON text: the SQL
-    /// expression (its key bound as `$2`) and the key to bind.
-    fn metric_value(&self, metric: &str) -> (&'static str, String) {
-        match self.backend {
-            Backend::Sqlite(_) => ("json_extract(metrics, $2)", format!("$.{metric}")),
-            Backend::Postgres(_) => (
-                "CAST(CAST(metrics AS jsonb) ->> $2 AS DOUBLE PRECISION)",
-                metric.to_string(),
-            ),
-        }
     }
 
     /// Claim up to `limit` WAITING trials, lowest study and number first,
@@ -346,192 +331,6 @@ impl Store {
             }
             tx.commit().await?;
             Ok(trial.is_some())
-        })
-    }
-
-    /// One page of a study's trials, sorted in SQL: by number, or by a
-    /// metric (bound as a parameter, never interpolated) with trials that
-    /// lack it last. Returns (total, page).
-    pub async fn trials_page(
-        &self,
-        id: i64,
-        offset: usize,
-        limit: usize,
-        metric: Option<&str>,
-        desc: bool,
-    ) -> Result<(i64, Vec<TrialRow>), StoreError> {
-        let dir = if desc { "DESC" } else { "ASC" };
-        if let Some(m) = metric {
-            let names = self.objectives_of(id).await?;
-            if let Some(k) = names.iter().position(|n| n.as_deref() == Some(m)) {
-                return self
-                    .objective_page(id, OBJECTIVE_COLUMNS[k], offset, limit, dir)
-                    .await;
-            }
-        }
-        // The metric's value as a number, from the stored JSON text.
-        let (value, key) = match metric {
-            Some(m) => {
-                let (value, key) = self.metric_value(m);
-                (value, Some(key))
-            }
-            None => ("", None),
-        };
-        // In number order a page is a range of numbers (a study's trials
-        // are numbered 0, 1, 2, ... as they are created, none ever deleted:
-        // the row at offset k is trial k), read through the (study_id,
-        // number) index whatever the offset; SQL's OFFSET would walk every
-        // row before it.
-        let total = self.trials_count(id).await?;
-        let sql = match key {
-            Some(_) => format!(
-                "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1
-                 ORDER BY {value} IS NULL, {value} {dir}, number LIMIT $3 OFFSET $4"
-            ),
-            None if desc => "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1
-                 AND number <= $3 ORDER BY number DESC LIMIT $2"
-                .to_string(),
-            None => "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1
-                 AND number >= $3 ORDER BY number LIMIT $2"
-                .to_string(),
-        };
-        let from = if desc {
-            total - 1 - offset as i64
-        } else {
-            offset as i64
-        };
-        with_pool!(self, pool => {
-            let q = sqlx::query(&sql).bind(id);
-            let rows = match &key {
-                Some(key) => q.bind(key).bind(limit as i64).bind(offset as i64),
-                None => q.bind(limit as i64).bind(from),
-            }
-            .fetch_all(pool)
-            .await?;
-            let page = rows.iter().map(|r| trial_row!(r)).collect::<Result<Vec<_>, _>>()?;
-            Ok((total, page))
-        })
-    }
-
-    /// A page sorted by one of the study's first two objectives, read
-    /// through its typed column's index: the trials with a value in `dir`
-    /// order (ties by number), then those without (failed, not yet done)
-    /// by number; the same order as the JSON sort of any other metric.
-    async fn objective_page(
-        &self,
-        id: i64,
-        column: &str,
-        offset: usize,
-        limit: usize,
-        dir: &str,
-    ) -> Result<(i64, Vec<TrialRow>), StoreError> {
-        let total = self.trials_count(id).await?;
-        let valued = format!(
-            "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 AND {column} IS NOT NULL
-             ORDER BY {column} {dir}, number LIMIT $2 OFFSET $3"
-        );
-        let count =
-            format!("SELECT COUNT(*) FROM trials WHERE study_id = $1 AND {column} IS NOT NULL");
-        let rest = format!(
-            "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 AND {column} IS NULL
-             ORDER BY number LIMIT $2 OFFSET $3"
-        );
-        with_pool!(self, pool => {
-            let rows = sqlx::query(&valued)
-                .bind(id)
-                .bind(limit as i64)
-                .bind(offset as i64)
-                .fetch_all(pool)
-                .await?;
-            let mut page = rows.iter().map(|r| trial_row!(r)).collect::<Result<Vec<_>, _>>()?;
-            if page.len() < limit {
-                // The page runs past the trials with a value.
-                let n: i64 = sqlx::query_scalar(&count).bind(id).fetch_one(pool).await?;
-                let rows = sqlx::query(&rest)
-                    .bind(id)
-                    .bind((limit - page.len()) as i64)
-                    .bind((offset as i64 - n).max(0))
-                    .fetch_all(pool)
-                    .await?;
-                for r in &rows {
-                    page.push(trial_row!(r)?);
-                }
-            }
-            Ok((total, page))
-        })
-    }
-
-    /// Up to `limit` trials numbered above `after` (from the first when
-    /// `None`), in number order: a keyset page, as cheap at the end of a
-    /// million trials as at the start.
-    pub async fn trials_after(
-        &self,
-        id: i64,
-        after: Option<i64>,
-        limit: usize,
-    ) -> Result<Vec<TrialRow>, StoreError> {
-        with_pool!(self, pool => {
-            let rows = sqlx::query(
-                "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 AND number > $2
-                 ORDER BY number LIMIT $3",
-            )
-            .bind(id)
-            .bind(after.unwrap_or(-1))
-            .bind(limit as i64)
-            .fetch_all(pool)
-            .await?;
-            rows.iter().map(|r| trial_row!(r)).collect()
-        })
-    }
-
-    /// The least and the greatest value of a metric over the study's
-    /// completed trials (`None` when none has it), computed by the
-    /// database: the extents of a density plot before its trials stream.
-    pub async fn metric_range(
-        &self,
-        id: i64,
-        metric: &str,
-    ) -> Result<Option<(f64, f64)>, StoreError> {
-        let (value, key) = self.metric_value(metric);
-        let sql = format!(
-            "SELECT CAST(MIN({value}) AS DOUBLE PRECISION), CAST(MAX({value}) AS DOUBLE PRECISION) FROM trials WHERE study_id = $1 AND state = 'COMPLETE'"
-        );
-        with_pool!(self, pool => {
-            let r = sqlx::query(&sql).bind(id).bind(&key).fetch_one(pool).await?;
-            let (lo, hi): (Option<f64>, Option<f64>) = (r.try_get(0)?, r.try_get(1)?);
-            Ok(lo.zip(hi))
-        })
-    }
-
-    /// The metric names any trial of the study has, sorted (the database
-    /// reads the keys; nothing but the names comes back).
-    pub async fn metric_names(&self, id: i64) -> Result<Vec<String>, StoreError> {
-        let sql = match self.backend {
-            Backend::Sqlite(_) => {
-                "SELECT DISTINCT j.key FROM trials t, json_each(t.metrics) j WHERE t.study_id = $1 AND t.metrics IS NOT NULL"
-            }
-            Backend::Postgres(_) => {
-                "SELECT DISTINCT jsonb_object_keys(CAST(metrics AS jsonb)) FROM trials WHERE study_id = $1 AND metrics IS NOT NULL"
-            }
-        };
-        let mut names: Vec<String> = with_pool!(self, pool => {
-            let rows = sqlx::query(sql).bind(id).fetch_all(pool).await?;
-            rows.iter().map(|r| r.try_get(0)).collect::<Result<Vec<String>, _>>()?
-        });
-        names.sort();
-        Ok(names)
-    }
-
-    /// How many trials the study holds (created, in any state): its
-    /// highest number plus one (numbers run 0, 1, 2, ... as trials are
-    /// created), one index lookup where COUNT(*) reads every row.
-    pub async fn trials_count(&self, id: i64) -> Result<i64, StoreError> {
-        with_pool!(self, pool => {
-            Ok(sqlx::query("SELECT COALESCE(MAX(number) + 1, 0) FROM trials WHERE study_id = $1")
-                .bind(id)
-                .fetch_one(pool)
-                .await?
-                .try_get(0)?)
         })
     }
 
