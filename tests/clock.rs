@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 static SERIAL: Mutex<()> = Mutex::new(());
 
 /// Ten minutes, the skew of both workers, s.
-const SKEW_S: u32 = 600;
+const SKEW_S: i64 = 600;
 
 /// libfaketime's thread-safe library (Debian's `libfaketime`), preloaded
 /// into the worker itself, so that signals reach it and not a wrapper.
@@ -107,6 +107,25 @@ fn slow_study(trials: usize) -> StudySpec {
         .spec()
 }
 
+/// A study of `trials` slow trials at `url`, and worker `name` running it
+/// with its wall clock `offset_s` off.
+async fn skewed_study(
+    lib: &std::path::Path,
+    url: &str,
+    dir: &TempDir,
+    trials: usize,
+    offset_s: i64,
+    name: &str,
+) -> (Store, i64, SkewedWorker) {
+    let store = Store::open(url).await.unwrap();
+    let spec = slow_study(trials);
+    let id = store.create_study(&spec, &sample(&spec)).await.unwrap();
+    let offset = format!("{offset_s:+}");
+    let log = dir.path().join(format!("{name}.log"));
+    let worker = SkewedWorker::start(lib, &offset, url, name, &log);
+    (store, id, worker)
+}
+
 async fn running(store: &Store, id: i64) -> usize {
     store
         .trials(id)
@@ -126,11 +145,7 @@ fn a_worker_ten_minutes_behind_is_not_reaped_while_it_works() {
     let url = pg.database("feedopt_clock_behind");
     let dir = TempDir::new("clock-behind");
     runtime().block_on(async {
-        let store = Store::open(&url).await.unwrap();
-        let spec = slow_study(6);
-        let id = store.create_study(&spec, &sample(&spec)).await.unwrap();
-        let offset = format!("-{SKEW_S}");
-        let _worker = SkewedWorker::start(&lib, &offset, &url, "behind", &dir.path().join("w.log"));
+        let (store, id, _worker) = skewed_study(&lib, &url, &dir, 6, -SKEW_S, "behind").await;
         let started = Instant::now();
         let mut passes = 0;
         loop {
@@ -183,11 +198,7 @@ fn a_hung_worker_ten_minutes_ahead_is_reaped_within_its_deadline() {
     let url = pg.database("feedopt_clock_ahead");
     let dir = TempDir::new("clock-ahead");
     runtime().block_on(async {
-        let store = Store::open(&url).await.unwrap();
-        let spec = slow_study(2);
-        let id = store.create_study(&spec, &sample(&spec)).await.unwrap();
-        let offset = format!("+{SKEW_S}");
-        let worker = SkewedWorker::start(&lib, &offset, &url, "ahead", &dir.path().join("w.log"));
+        let (store, id, worker) = skewed_study(&lib, &url, &dir, 2, SKEW_S, "ahead").await;
         // Stop it (alive, but silent) while it holds a claim.
         let deadline = Instant::now() + Duration::from_secs(60);
         loop {
@@ -232,11 +243,7 @@ fn a_hung_worker_ten_minutes_ahead_is_reaped_within_its_deadline() {
 fn silent_workers_are_pruned_after_the_retention_unless_they_hold_a_trial() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = TempDir::new("prune");
-    let mut urls = vec![dir.sqlite("prune.db")];
-    let pg = Pg::get("prune");
-    if let Some(pg) = &pg {
-        urls.push(pg.database("feedopt_prune"));
-    }
+    let (urls, _pg) = Pg::both(dir.sqlite("prune.db"), "prune", "feedopt_prune");
     for url in urls {
         runtime().block_on(async {
             let store = Store::open(&url).await.unwrap();

@@ -384,11 +384,8 @@ fn database_restarted_mid_study_workers_recover() {
 fn stale_claims_are_requeued_then_failed_at_the_retry_limit_on_both_backends() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = temp_dir("reap");
-    let mut urls = vec![format!("sqlite://{}", dir.path().join("reap.db").display())];
-    let pg = Pg::get("reap");
-    if let Some(pg) = &pg {
-        urls.push(pg.database("feedopt_reap"));
-    }
+    let sqlite = format!("sqlite://{}", dir.path().join("reap.db").display());
+    let (urls, pg) = Pg::both(sqlite, "reap", "feedopt_reap");
     for url in urls {
         rt().block_on(async {
             let store = Store::open(&url).await.unwrap();

@@ -38,11 +38,7 @@ fn reference(trials: &[TrialRow], metric: &str, desc: bool) -> Vec<i64> {
 #[test]
 fn pages_sorted_by_objectives_and_other_metrics_match_a_sort_of_every_trial() {
     let dir = TempDir::new("sorted-pages");
-    let mut urls = vec![dir.sqlite("sorted.db")];
-    let pg = Pg::get("sorted-pages");
-    if let Some(pg) = &pg {
-        urls.push(pg.database("feedopt_sorted"));
-    }
+    let (urls, _pg) = Pg::both(dir.sqlite("sorted.db"), "sorted-pages", "feedopt_sorted");
     let n = 1200;
     for url in urls {
         runtime().block_on(async {

@@ -142,13 +142,13 @@ enum Backend {
 #[derive(Debug, Clone)]
 pub struct Store {
     backend: Backend,
-    /// Each study's first two objectives' metrics, as read once (a spec
-    /// never changes): which values go to the typed objective columns.
-    objectives: std::sync::Arc<std::sync::Mutex<std::collections::HashMap<i64, Objectives>>>,
+    /// Each study's spec as stored, parsed once (a spec never changes once
+    /// created): its ranking and which values go to the typed objective
+    /// columns, for every write and sorted page.
+    specs: std::sync::Arc<
+        std::sync::Mutex<std::collections::HashMap<i64, std::sync::Arc<crate::study::StudySpec>>>,
+    >,
 }
-
-/// The metrics of a study's first two objectives.
-type Objectives = std::sync::Arc<[Option<String>; 2]>;
 
 /// CREATE DATABASE for a URL whose database does not exist yet; another
 /// process creating it at the same moment is not an error.
@@ -258,7 +258,7 @@ impl Store {
         };
         Ok(Self {
             backend,
-            objectives: Default::default(),
+            specs: Default::default(),
         })
     }
 

@@ -37,8 +37,9 @@ impl Store {
     ) -> Result<(i64, Vec<TrialRow>), StoreError> {
         let dir = if desc { "DESC" } else { "ASC" };
         if let Some(m) = metric {
-            let names = self.objectives_of(id).await?;
-            if let Some(k) = names.iter().position(|n| n.as_deref() == Some(m)) {
+            let spec = self.stored_spec(id).await?;
+            let typed = spec.objectives.iter().take(OBJECTIVE_COLUMNS.len());
+            if let Some(k) = typed.into_iter().position(|o| o.metric == m) {
                 return self
                     .objective_page(id, OBJECTIVE_COLUMNS[k], offset, limit, dir)
                     .await;
@@ -159,20 +160,25 @@ impl Store {
         })
     }
 
-    /// The least and the greatest value of a metric over the study's
-    /// completed trials (`None` when none has it), computed by the
-    /// database: the extents of a density plot before its trials stream.
-    pub async fn metric_range(
+    /// The least and the greatest value of the study's objective number
+    /// `k` (0 or 1) over its completed trials (`None` when none has one,
+    /// or the study has no such objective): the extents of a density plot
+    /// before its trials stream. Read at the two ends of the typed
+    /// column's index.
+    pub async fn objective_range(
         &self,
         id: i64,
-        metric: &str,
+        k: usize,
     ) -> Result<Option<(f64, f64)>, StoreError> {
-        let (value, key) = self.metric_value(metric);
+        let Some(column) = OBJECTIVE_COLUMNS.get(k) else {
+            return Ok(None);
+        };
+        // (Two subqueries: each of MIN and MAX alone reads one end.)
         let sql = format!(
-            "SELECT CAST(MIN({value}) AS DOUBLE PRECISION), CAST(MAX({value}) AS DOUBLE PRECISION) FROM trials WHERE study_id = $1 AND state = 'COMPLETE'"
+            "SELECT (SELECT MIN({column}) FROM trials WHERE study_id = $1), (SELECT MAX({column}) FROM trials WHERE study_id = $1)"
         );
         with_pool!(self, pool => {
-            let r = sqlx::query(&sql).bind(id).bind(&key).fetch_one(pool).await?;
+            let r = sqlx::query(&sql).bind(id).fetch_one(pool).await?;
             let (lo, hi): (Option<f64>, Option<f64>) = (r.try_get(0)?, r.try_get(1)?);
             Ok(lo.zip(hi))
         })

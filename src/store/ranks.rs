@@ -49,7 +49,7 @@ pub(super) const MEMBER_COLUMNS: &str = "number, violation, objectives, front, l
 /// A study's ranking being updated in a write transaction: its spec, the
 /// ranking as read, and the members whose rows changed.
 pub(super) struct Open {
-    pub spec: StudySpec,
+    pub spec: std::sync::Arc<StudySpec>,
     pub ranking: Ranking,
     pub touched: BTreeSet<i64>,
 }
@@ -65,46 +65,40 @@ impl Open {
 }
 
 /// Read study `$study`'s ranking inside `$tx` if the study is ranked (on
-/// PostgreSQL its row locked, so that writers of one study rank in turn):
-/// `Option<Open>`.
+/// PostgreSQL its row locked, so that writers of one study rank in turn),
+/// with its spec as stored (`&Arc<StudySpec>`): `Option<Open>`.
 macro_rules! open_ranking {
-    ($tx:expr, $lock:expr, $study:expr) => {{
-        let row = sqlx::query(&format!(
-            "SELECT spec, ranked FROM studies WHERE id = $1 {}",
+    ($tx:expr, $lock:expr, $study:expr, $spec:expr) => {{
+        let ranked: Option<i64> = sqlx::query(&format!(
+            "SELECT ranked FROM studies WHERE id = $1 {}",
             $lock
         ))
         .bind($study)
         .fetch_optional(&mut *$tx)
-        .await?;
-        match row {
-            Some(row) => {
-                let ranked: i64 = row.try_get(1)?;
-                if ranked == 1 {
-                    let spec_json: String = row.try_get(0)?;
-                    let spec =
-                        serde_json::from_str::<$crate::study::StudySpec>(&spec_json)?.as_stored();
-                    let rows = sqlx::query(&format!(
-                        "SELECT {} FROM study_ranks WHERE study_id = $1",
-                        $crate::store::ranks::MEMBER_COLUMNS
-                    ))
-                    .bind($study)
-                    .fetch_all(&mut *$tx)
-                    .await?;
-                    let members = rows
-                        .iter()
-                        .map(|r| $crate::store::ranks::member_row!(r))
-                        .collect::<Result<Vec<_>, StoreError>>()?;
-                    let ranking = $crate::study::ranking::Ranking::new(&spec, members);
-                    Some($crate::store::ranks::Open {
-                        spec,
-                        ranking,
-                        touched: Default::default(),
-                    })
-                } else {
-                    None
-                }
-            }
-            None => None,
+        .await?
+        .map(|r| r.try_get(0))
+        .transpose()?;
+        if ranked == Some(1) {
+            let spec: &std::sync::Arc<$crate::study::StudySpec> = $spec;
+            let rows = sqlx::query(&format!(
+                "SELECT {} FROM study_ranks WHERE study_id = $1",
+                $crate::store::ranks::MEMBER_COLUMNS
+            ))
+            .bind($study)
+            .fetch_all(&mut *$tx)
+            .await?;
+            let members = rows
+                .iter()
+                .map(|r| $crate::store::ranks::member_row!(r))
+                .collect::<Result<Vec<_>, StoreError>>()?;
+            let ranking = $crate::study::ranking::Ranking::new(spec, members);
+            Some($crate::store::ranks::Open {
+                spec: spec.clone(),
+                ranking,
+                touched: Default::default(),
+            })
+        } else {
+            None
         }
     }};
 }

@@ -172,7 +172,9 @@ impl Store {
                 }
             }
             for (study, n) in &failed_in {
-                sqlx::query("UPDATE studies SET trials_done = trials_done + $1, trials_failed = trials_failed + $1 WHERE id = $2")
+                // Failed here: done and failed alike.
+                sqlx::query(super::trials::ADD_PROGRESS)
+                    .bind(n)
                     .bind(n)
                     .bind(study)
                     .execute(&mut *tx)

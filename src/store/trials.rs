@@ -5,8 +5,9 @@ use super::ranks::{open_ranking, write_ranking, Open};
 use super::rows::{stored_params, trial_state, Claimed, TrialAttempts, TrialRow};
 use super::{Backend, Store, StoreError};
 use crate::study::run::TrialOrders;
-use crate::study::{Artifacts, Outcome};
+use crate::study::{Artifacts, Outcome, StudySpec};
 use sqlx::Row;
+use std::sync::Arc;
 
 /// The outcomes of one study's trials in a written batch: (trial number,
 /// outcome).
@@ -19,6 +20,11 @@ pub struct StudyOutcomes {
 /// A completed trial's row as written: (number, metrics JSON, wall ms,
 /// the values of its study's first two objectives).
 type Written<'a> = (i64, &'a str, f64, [Option<f64>; 2]);
+
+/// Add to a study's progress: trials done ($1) and of them failed ($2), of
+/// study $3.
+pub(super) const ADD_PROGRESS: &str =
+    "UPDATE studies SET trials_done = trials_done + $1, trials_failed = trials_failed + $2 WHERE id = $3";
 
 /// Completed trials written by one statement, at most (5 parameters each:
 /// well inside both backends' limits on parameters).
@@ -45,19 +51,17 @@ macro_rules! insert_artifacts {
 }
 
 impl Store {
-    /// Study `id`'s first two objectives' metrics (read once, then kept).
-    pub(super) async fn objectives_of(&self, id: i64) -> Result<super::Objectives, StoreError> {
-        if let Some(o) = self.objectives.lock().expect("objectives cache").get(&id) {
-            return Ok(o.clone());
+    /// Study `id`'s spec as stored (read and parsed once, then kept).
+    pub(super) async fn stored_spec(&self, id: i64) -> Result<Arc<StudySpec>, StoreError> {
+        if let Some(spec) = self.specs.lock().expect("specs cache").get(&id) {
+            return Ok(spec.clone());
         }
-        let spec = self.study(id).await?.spec()?;
-        let names =
-            std::sync::Arc::new([0, 1].map(|k| spec.objectives.get(k).map(|o| o.metric.clone())));
-        self.objectives
+        let spec = Arc::new(self.study(id).await?.spec()?);
+        self.specs
             .lock()
-            .expect("objectives cache")
-            .insert(id, names.clone());
-        Ok(names)
+            .expect("specs cache")
+            .insert(id, spec.clone());
+        Ok(spec)
     }
 
     /// Claim up to `limit` WAITING trials, lowest study and number first,
@@ -168,9 +172,10 @@ impl Store {
             Backend::Postgres(_) => "FOR UPDATE",
         };
         let clock = format!("SELECT {}", self.now_text());
-        let mut objectives = std::collections::HashMap::new();
+        // By id: the rankings are opened (and locked) in this order.
+        let mut specs = std::collections::BTreeMap::new();
         for &study in &ranked_studies {
-            objectives.insert(study, self.objectives_of(study).await?);
+            specs.insert(study, self.stored_spec(study).await?);
         }
         // The completed trials of each study, in chunks: one UPDATE each.
         let mut chunks: Vec<(i64, Vec<Written>)> = Vec::new();
@@ -179,11 +184,11 @@ impl Store {
                 continue;
             };
             // Not finite is not stored (as in the JSON, where it is null).
-            let typed = objectives.get(study).map_or([None, None], |names| {
+            let typed = specs.get(study).map_or([None, None], |spec| {
                 std::array::from_fn(|k| {
-                    names[k]
-                        .as_ref()
-                        .and_then(|m| metrics.get(m).copied())
+                    spec.objectives
+                        .get(k)
+                        .and_then(|o| metrics.get(&o.metric).copied())
                         .filter(|v| v.is_finite())
                 })
             });
@@ -259,8 +264,8 @@ impl Store {
                 }
             }
             let mut rankings: std::collections::BTreeMap<i64, Option<Open>> = Default::default();
-            for study in &ranked_studies {
-                let open = open_ranking!(tx, lock, *study);
+            for (study, spec) in &specs {
+                let open = open_ranking!(tx, lock, *study, spec);
                 rankings.insert(*study, open);
             }
             // In the batch's order, as they were offered before.
@@ -287,7 +292,7 @@ impl Store {
             }
             let mut total = 0i64;
             for (study, (done, failed)) in &progress {
-                sqlx::query("UPDATE studies SET trials_done = trials_done + $1, trials_failed = trials_failed + $2 WHERE id = $3")
+                sqlx::query(ADD_PROGRESS)
                     .bind(done)
                     .bind(failed)
                     .bind(study)

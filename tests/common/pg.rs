@@ -86,6 +86,16 @@ impl Pg {
         }
     }
 
+    /// The URLs a test runs on both backends with: `sqlite` first, then a
+    /// fresh PostgreSQL database `name` (when a server is there, which the
+    /// second value keeps running).
+    pub fn both(sqlite: String, test: &str, name: &str) -> (Vec<String>, Option<Pg>) {
+        let pg = Pg::get(test);
+        let mut urls = vec![sqlite];
+        urls.extend(pg.as_ref().map(|pg| pg.database(name)));
+        (urls, pg)
+    }
+
     /// A fresh database for one test; returns its URL.
     pub fn database(&self, name: &str) -> String {
         let name = format!("{name}_{}", std::process::id());

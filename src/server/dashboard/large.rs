@@ -47,13 +47,10 @@ pub async fn plots(
     let total = store.trials_count(id).await?;
     let obj0 = spec.objectives[0].metric.as_str();
     let obj1 = spec.objectives.get(1).map(|o| o.metric.as_str());
-    let Some(range0) = store.metric_range(id, obj0).await? else {
+    let Some(range0) = store.objective_range(id, 0).await? else {
         return Ok("<p>No trial has finished with a value of the first objective yet.</p>".into());
     };
-    let range1 = match obj1 {
-        Some(m) => store.metric_range(id, m).await?,
-        None => None,
-    };
+    let range1 = store.objective_range(id, 1).await?;
     let mut history = Grid::new((0.0, (total - 1).max(1) as f64), range0, false);
     let mut pair = range1.map(|r1| Grid::new(range0, r1, false));
     let varying: Vec<(&str, &Param)> = spec
