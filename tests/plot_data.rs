@@ -162,6 +162,35 @@ fn leading_trials_keep_plot_data_and_the_rest_recompute_to_the_byte() {
         let served: feedopt::study::Artifacts =
             serde_json::from_value(first["artifacts"].clone()).unwrap();
         assert_eq!(served, store.artifacts(all, n).await.unwrap().unwrap());
+        // Every done trial keeps its order amplitudes, plot data or not:
+        // those of the recomputed orders, to f32, and as the API gives them.
+        use feedopt::study::order_amplitudes::OrderAmplitudes;
+        for m in [missing[0], missing[1]] {
+            let stored = store
+                .order_amplitudes(lead, m)
+                .await
+                .unwrap()
+                .expect("stored amplitudes");
+            let orders = store
+                .artifacts(lead, m)
+                .await
+                .unwrap()
+                .unwrap()
+                .orders
+                .unwrap();
+            assert!(!orders.te.is_empty() && !orders.accel.is_empty());
+            stored.check(&orders).unwrap();
+            assert_eq!(stored, OrderAmplitudes::of(&orders));
+            assert!(
+                stored.encode().len() < 600,
+                "{} bytes",
+                stored.encode().len()
+            );
+        }
+        let api: OrderAmplitudes =
+            serde_json::from_value(first["order_amplitudes"].clone()).unwrap();
+        assert_eq!(Some(api), store.order_amplitudes(lead, n).await.unwrap());
+        assert!(store.order_amplitudes(lead, 99).await.unwrap().is_none());
     });
 }
 
@@ -326,4 +355,49 @@ fn a_large_study_page_draws_densities_of_every_trial() {
     assert!(page.contains(&format!("helix_deg against te_rms_um {binned}")));
     assert!(page.contains("trials a bin") && page.contains("Pareto front trials:"));
     assert!(page.contains(&format!("of {n}) and the best and the front")));
+}
+
+/// A study past DENSITY_TRIALS is counted one trial in s by number (and
+/// says so on every plot), its page as small; its best-so-far line and its
+/// front still come from every trial.
+#[test]
+fn a_study_past_the_density_limit_counts_a_sample_and_says_so() {
+    use feedopt::server::dashboard::large::DENSITY_TRIALS;
+    let dir = TempDir::new("plot-data-sampled");
+    let url = dir.sqlite("sampled.db");
+    let rt = runtime();
+    let n = 2 * DENSITY_TRIALS as usize + 500;
+    let id = rt.block_on(async {
+        let store = Store::open(&url).await.unwrap();
+        common::synthetic::study(&store, n).await.0
+    });
+    let (mut server, addr, _) = spawn_serve(&["--db", &url, "--no-local-workers"], None);
+    let (code, head, page) = request(&addr, "GET", &format!("/studies/{id}"), None, &[]);
+    let _ = server.kill();
+    let _ = server.wait();
+    assert_eq!(code, 200);
+    let page = if head
+        .to_ascii_lowercase()
+        .contains("transfer-encoding: chunked")
+    {
+        dechunk(&page)
+    } else {
+        page
+    };
+    assert!(page.len() < 1_000_000, "{} bytes", page.len());
+    // Every 3rd trial (the least stride that keeps the count at or below
+    // DENSITY_TRIALS), less the failed ones among them.
+    let counted = (0..n).step_by(3).filter(|k| k % 97 != 5).count();
+    let binned = format!("({counted} of {n} trials, every 3rd, binned)");
+    assert!(
+        page.contains(&format!("objective history: te_rms_um {binned}")),
+        "no sampled history: {binned}"
+    );
+    assert!(page.contains(&format!("Pareto front {binned}")));
+    assert!(page.contains(&format!("helix_deg against te_rms_um {binned}")));
+    assert!(page.contains(&format!(
+        "count every 3rd trial ({} of them) into bins",
+        n.div_ceil(3)
+    )));
+    assert!(page.contains("best feasible so far") && page.contains("Pareto front trials:"));
 }

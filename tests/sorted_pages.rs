@@ -3,7 +3,9 @@
 //! other metric through the stored JSON; either way the order of sorting
 //! every trial here (value, ties by number, then the trials without one by
 //! number), at offsets that start, cross and pass the end of the valued
-//! trials. Also: a store migrated from before the typed columns fills them.
+//! trials. Also: a store migrated from before the typed columns fills them;
+//! the best-so-far line read from the ranking's steps and the density
+//! plots' points read by number are those of every trial.
 
 mod common;
 
@@ -101,6 +103,79 @@ fn pages_sorted_by_objectives_and_other_metrics_match_a_sort_of_every_trial() {
                 let got: Vec<i64> = page.iter().map(|t| t.number).collect();
                 assert_eq!(got, want[..100], "{url}: migrated, {metric}");
             }
+            store.close().await;
+        });
+    }
+}
+
+/// The best-so-far line kept by the ranking as results are written (out of
+/// number order) is the line of every trial read in number order; the
+/// points of a density plot, read by number, are the trials' own values;
+/// a study from before the ranking kept the line says it has none.
+#[test]
+fn the_best_line_and_the_density_points_are_those_of_every_trial() {
+    let dir = TempDir::new("best-line");
+    let (urls, _pg) = Pg::both(dir.sqlite("line.db"), "best-line", "feedopt_best_line");
+    let n = 1500;
+    for url in urls {
+        runtime().block_on(async {
+            let store = Store::open(&url).await.unwrap();
+            let (id, spec) = common::synthetic::study(&store, n).await;
+            let trials = store.trials(id).await.unwrap();
+            let mut want: Vec<(i64, f64)> = Vec::new();
+            for t in &trials {
+                let v = t.metrics.as_ref().and_then(|m| m.get("te_rms_um").copied());
+                if let Some(v) = v.filter(|v| v.is_finite()) {
+                    if want.last().is_none_or(|&(_, b)| v < b) {
+                        want.push((t.number, v));
+                    }
+                }
+            }
+            assert!(want.len() >= 3, "{url}: {} steps", want.len());
+            let got = store.best_line(id, &spec).await.unwrap();
+            assert_eq!(got.as_ref(), Some(&want), "{url}");
+            // What an older study's dashboard reads from its trials instead.
+            let streamed = feedopt::server::dashboard::large::line_from_trials(&store, id, &spec)
+                .await
+                .unwrap();
+            assert_eq!(streamed, want, "{url}");
+
+            let numbers: Vec<i64> = (0..n as i64 + 20).step_by(7).collect();
+            let points = store.trial_points(id, &numbers).await.unwrap();
+            let expected: Vec<i64> = numbers.iter().copied().filter(|&k| k < n as i64).collect();
+            assert_eq!(
+                points.iter().map(|p| p.number).collect::<Vec<_>>(),
+                expected
+            );
+            for p in &points {
+                let t = &trials[p.number as usize];
+                assert_eq!(p.params, t.params, "{url}: trial {}", p.number);
+                let value = |k: &str| t.metrics.as_ref().and_then(|m| m.get(k).copied());
+                assert_eq!(
+                    p.objectives,
+                    [value("te_rms_um"), value("cost")],
+                    "{url}: trial {}",
+                    p.number
+                );
+            }
+            assert!(
+                points.iter().any(|p| p.objectives[0].is_none()),
+                "a failed trial sampled"
+            );
+            store.close().await;
+
+            let old = "UPDATE studies SET best_line = 0";
+            if url.starts_with("sqlite") {
+                let pool = sqlx::SqlitePool::connect(&url).await.unwrap();
+                sqlx::query(old).execute(&pool).await.unwrap();
+                pool.close().await;
+            } else {
+                let pool = sqlx::PgPool::connect(&url).await.unwrap();
+                sqlx::query(old).execute(&pool).await.unwrap();
+                pool.close().await;
+            }
+            let store = Store::open(&url).await.unwrap();
+            assert_eq!(store.best_line(id, &spec).await.unwrap(), None, "{url}");
             store.close().await;
         });
     }

@@ -50,6 +50,7 @@ pub mod workers;
 
 pub use batches::Suggested;
 pub use comparisons::{ComparisonListed, StoredComparison};
+pub use pages::TrialPoint;
 pub use reaper::{ReapPolicy, ReapScope, Reaped};
 pub use rows::{Claimed, StudyRow, TrialAttempts, TrialRow, WorkerRow};
 pub use trials::StudyOutcomes;

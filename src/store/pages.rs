@@ -6,10 +6,24 @@
 
 use super::rows::{stored_params, trial_state, TrialRow};
 use super::{Backend, Store, StoreError};
+use crate::study::order_amplitudes::OrderAmplitudes;
 use sqlx::Row;
 
 /// The typed objective columns, by the objective's place in its spec.
 const OBJECTIVE_COLUMNS: [&str; 2] = ["objective_0", "objective_1"];
+
+/// What a density plot needs of a trial: its number, its parameters and
+/// the values of its study's first two objectives (`None` unless it is
+/// done with a finite value).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialPoint {
+    pub number: i64,
+    pub params: crate::study::Params,
+    pub objectives: [Option<f64>; 2],
+}
+
+/// Trial numbers per query of [`Store::trial_points`].
+const POINTS_CHUNK: usize = 1000;
 
 impl Store {
     /// A metric's value as a number, from the stored JSON text: the SQL
@@ -158,6 +172,66 @@ impl Store {
             .await?;
             rows.iter().map(|r| trial_row!(r)).collect()
         })
+    }
+
+    /// The points of the trials numbered `numbers` (those that exist), in
+    /// number order: the typed columns and the parameters, no metrics.
+    pub async fn trial_points(
+        &self,
+        id: i64,
+        numbers: &[i64],
+    ) -> Result<Vec<TrialPoint>, StoreError> {
+        let mut out = Vec::with_capacity(numbers.len());
+        for chunk in numbers.chunks(POINTS_CHUNK) {
+            let marks: Vec<String> = (0..chunk.len()).map(|i| format!("${}", i + 2)).collect();
+            let sql = format!(
+                "SELECT number, params, objective_0, objective_1 FROM trials WHERE study_id = $1 AND number IN ({}) ORDER BY number",
+                marks.join(", ")
+            );
+            with_pool!(self, pool => {
+                let mut q = sqlx::query(&sql).bind(id);
+                for n in chunk {
+                    q = q.bind(*n);
+                }
+                for r in q.fetch_all(pool).await? {
+                    let params: String = r.try_get(1)?;
+                    out.push(TrialPoint {
+                        number: r.try_get(0)?,
+                        params: stored_params(&params)?,
+                        objectives: [r.try_get(2)?, r.try_get(3)?],
+                    });
+                }
+            });
+        }
+        out.sort_by_key(|p| p.number);
+        Ok(out)
+    }
+
+    /// Trial `number`'s stored order amplitudes: `None` when it has none
+    /// (not done, failed, or stored before they were kept).
+    pub async fn order_amplitudes(
+        &self,
+        id: i64,
+        number: i64,
+    ) -> Result<Option<OrderAmplitudes>, StoreError> {
+        let bytes: Option<Vec<u8>> = with_pool!(self, pool => {
+            sqlx::query("SELECT order_amplitudes FROM trials WHERE study_id = $1 AND number = $2")
+                .bind(id)
+                .bind(number)
+                .fetch_optional(pool)
+                .await?
+                .map(|r| r.try_get(0))
+                .transpose()?
+                .flatten()
+        });
+        bytes
+            .map(|b| {
+                OrderAmplitudes::decode(&b).map_err(|e| StoreError::Corrupt {
+                    what: "order amplitudes",
+                    value: e,
+                })
+            })
+            .transpose()
     }
 
     /// The least and the greatest value of the study's objective number

@@ -170,6 +170,32 @@ impl Store {
     }
 }
 
+impl Store {
+    /// The steps of study `id`'s best-so-far line
+    /// ([`Ranking::best_line`]), read from its ranking: `None` when the
+    /// study was created before rankings held them (its line is drawn
+    /// from its trials).
+    pub async fn best_line(
+        &self,
+        id: i64,
+        spec: &StudySpec,
+    ) -> Result<Option<Vec<(i64, f64)>>, StoreError> {
+        let kept: Option<i64> = with_pool!(self, pool => {
+            sqlx::query("SELECT best_line FROM studies WHERE id = $1")
+                .bind(id)
+                .fetch_optional(pool)
+                .await?
+                .map(|r| r.try_get(0))
+                .transpose()?
+        });
+        match kept {
+            None => Err(StoreError::NotFound { what: "study", id }),
+            Some(1) => Ok(self.ranking(id, spec).await?.map(|r| r.best_line(spec))),
+            Some(_) => Ok(None),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

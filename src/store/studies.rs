@@ -74,7 +74,7 @@ impl Store {
         };
         let batch = adaptive.then_some(0i64);
         let insert = format!(
-            "INSERT INTO studies (name, spec, state, created_at, trials_total, ranked) VALUES ($1, $2, 'WAITING', {}, $3, 1) RETURNING id",
+            "INSERT INTO studies (name, spec, state, created_at, trials_total, ranked, best_line) VALUES ($1, $2, 'WAITING', {}, $3, 1, 1) RETURNING id",
             self.now_text()
         );
         with_pool!(self, pool => {

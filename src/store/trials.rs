@@ -17,9 +17,9 @@ pub struct StudyOutcomes {
     pub outcomes: Vec<(i64, Outcome)>,
 }
 
-/// A completed trial's row as written: (number, metrics JSON, wall ms,
-/// the values of its study's first two objectives).
-type Written<'a> = (i64, &'a str, f64, [Option<f64>; 2]);
+/// A completed trial's row as written: number, metrics JSON, wall time, typed
+/// objectives and order amplitudes.
+type Written<'a> = (i64, &'a str, f64, [Option<f64>; 2], Option<Vec<u8>>);
 
 /// Add to a study's progress: trials done ($1) and of them failed ($2), of
 /// study $3.
@@ -172,6 +172,10 @@ impl Store {
             Backend::Postgres(_) => "FOR UPDATE",
         };
         let clock = format!("SELECT {}", self.now_text());
+        let blob = match self.backend {
+            Backend::Sqlite(_) => "BLOB",
+            Backend::Postgres(_) => "BYTEA",
+        };
         // By id: the rankings are opened (and locked) in this order.
         let mut specs = std::collections::BTreeMap::new();
         for &study in &ranked_studies {
@@ -180,7 +184,7 @@ impl Store {
         // The completed trials of each study, in chunks: one UPDATE each.
         let mut chunks: Vec<(i64, Vec<Written>)> = Vec::new();
         for (study, number, result, wall_ms) in &encoded {
-            let Ok((metrics_json, metrics, _)) = result else {
+            let Ok((metrics_json, metrics, artifacts)) = result else {
                 continue;
             };
             // Not finite is not stored (as in the JSON, where it is null).
@@ -192,7 +196,12 @@ impl Store {
                         .filter(|v| v.is_finite())
                 })
             });
-            let row = (*number, metrics_json.as_str(), *wall_ms, typed);
+            // Every trial's order amplitudes, whatever keeps its plot data.
+            let amplitudes = artifacts
+                .orders
+                .as_ref()
+                .map(|o| crate::study::order_amplitudes::OrderAmplitudes::of(o).encode());
+            let row = (*number, metrics_json.as_str(), *wall_ms, typed, amplitudes);
             match chunks.last_mut() {
                 Some((s, rows)) if s == study && rows.len() < WRITE_CHUNK => rows.push(row),
                 _ => chunks.push((*study, vec![row])),
@@ -212,29 +221,30 @@ impl Store {
                 // (SQLite names no VALUES columns: a union of selects.)
                 let tuples: Vec<String> = (0..rows.len())
                     .map(|n| {
-                        let p = 4 + 5 * n;
+                        let p = 4 + 6 * n;
                         format!(
                             "SELECT CAST(${} AS BIGINT) AS number, CAST(${} AS TEXT) AS metrics, CAST(${} AS DOUBLE PRECISION) AS wall_ms,
-                             CAST(${} AS DOUBLE PRECISION) AS o0, CAST(${} AS DOUBLE PRECISION) AS o1",
+                             CAST(${} AS DOUBLE PRECISION) AS o0, CAST(${} AS DOUBLE PRECISION) AS o1, CAST(${} AS {blob}) AS oa",
                             p,
                             p + 1,
                             p + 2,
                             p + 3,
-                            p + 4
+                            p + 4,
+                            p + 5
                         )
                     })
                     .collect();
                 let sql = format!(
                     "UPDATE trials SET state = 'COMPLETE', metrics = v.metrics, error = NULL, wall_ms = v.wall_ms, finished_at = $1,
-                     objective_0 = v.o0, objective_1 = v.o1
+                     objective_0 = v.o0, objective_1 = v.o1, order_amplitudes = v.oa
                      FROM ({}) AS v
                      WHERE trials.study_id = $2 AND trials.number = v.number AND trials.state = 'RUNNING' AND trials.worker = $3
                      RETURNING trials.number, trials.id",
                     tuples.join(" UNION ALL ")
                 );
                 let mut q = sqlx::query(&sql).bind(&finished).bind(study).bind(worker);
-                for (number, metrics_json, wall_ms, [o0, o1]) in rows {
-                    q = q.bind(number).bind(*metrics_json).bind(wall_ms).bind(o0).bind(o1);
+                for (number, metrics_json, wall_ms, [o0, o1], oa) in rows {
+                    q = q.bind(number).bind(*metrics_json).bind(wall_ms).bind(o0).bind(o1).bind(oa.as_deref());
                 }
                 for r in q.fetch_all(&mut *tx).await? {
                     written.insert((*study, r.try_get(0)?), r.try_get(1)?);

@@ -12,6 +12,7 @@ pub mod ask;
 pub mod controller;
 pub mod grades;
 pub mod manufacturing;
+pub mod order_amplitudes;
 pub mod param;
 pub mod pareto;
 pub mod plot_data;

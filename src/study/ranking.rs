@@ -15,8 +15,16 @@
 //! against a ranking that misses the other's: then both may enter where
 //! one alone would. Membership is therefore a superset of the truth, never
 //! a subset: a trial leaves only when members that beat it are present.
-//! The readers ([`Ranking::best`], [`Ranking::front`], [`Ranking::top`])
-//! rank the members afresh, so a surplus member changes no answer.
+//! The readers ([`Ranking::best`], [`Ranking::front`], [`Ranking::top`],
+//! [`Ranking::best_line`]) rank the members afresh, so a surplus member
+//! changes no answer.
+//!
+//! The ranking also holds the steps of the best-so-far line in trial-number
+//! order (the trials whose first objective beats, strictly and feasibly,
+//! every completed trial numbered before them): a trial completing out of
+//! order enters when it beats the steps before it and removes the later
+//! steps it beats. The line over a million trials is read from its dozen
+//! steps, not from the trials.
 
 use super::pareto::{non_dominated, objectives, violation};
 pub use super::plot_data::{Keep, PlotData, TOP_K_MAX};
@@ -26,7 +34,8 @@ use std::cmp::Ordering;
 
 /// A trial of the ranking: its total constraint violation, its objective
 /// vector (each to be minimised, [`objectives`]), whether it is on the
-/// front and, bit j, whether it is among the top k of objective j.
+/// front and, bit j, whether it is among the top k of objective j (bit
+/// [`STEP`]: a step of the best-so-far line).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Member {
     pub number: i64,
@@ -68,7 +77,10 @@ pub struct Ranking {
 }
 
 /// Objectives a ranking can track (one bit each in [`Member::leads`]).
-pub const MAX_OBJECTIVES: usize = 64;
+pub const MAX_OBJECTIVES: usize = 63;
+
+/// The bit of [`Member::leads`] that marks a step of the best-so-far line.
+pub const STEP: u64 = 1 << 63;
 
 impl Ranking {
     /// The ranking of a spec's study from its stored members.
@@ -146,6 +158,29 @@ impl Ranking {
                 }
             }
         }
+        // The best-so-far line: a feasible trial whose first objective
+        // beats every step numbered before it is a step; the later steps it
+        // beats, or ties, are not any more. (The least value before it
+        // among the flagged is the least among all completed trials before
+        // it, which a true step holds, surplus or not.)
+        if let Some(&v) = new.objectives.first().filter(|v| v.is_finite()) {
+            if new.violation == 0.0 {
+                let before = self
+                    .members
+                    .iter()
+                    .filter(|m| m.leads & STEP != 0 && m.number < new.number)
+                    .map(|m| m.objectives[0])
+                    .fold(f64::INFINITY, f64::min);
+                if v < before {
+                    new.leads |= STEP;
+                    for m in self.members.iter_mut() {
+                        if m.leads & STEP != 0 && m.number > new.number && m.objectives[0] >= v {
+                            m.leads &= !STEP;
+                        }
+                    }
+                }
+            }
+        }
         let entered = new.front || new.leads != 0;
         let mut change = Change::default();
         for (m, (front, leads)) in self.members.iter().zip(&before) {
@@ -179,6 +214,32 @@ impl Ranking {
         leaders.sort_by(|a, b| a.cmp_on(b, j));
         leaders.truncate(self.top_k);
         leaders.iter().map(|m| m.number).collect()
+    }
+
+    /// The steps of the best-so-far line of the first objective: (trial
+    /// number, its value in the metric's own sign) for each completed
+    /// feasible trial that beats every completed trial numbered before it,
+    /// in number order. Between steps the line holds the last step's value.
+    pub fn best_line(&self, spec: &StudySpec) -> Vec<(i64, f64)> {
+        let mut flagged: Vec<&Member> = self
+            .members
+            .iter()
+            .filter(|m| m.leads & STEP != 0)
+            .collect();
+        flagged.sort_by_key(|m| m.number);
+        let sign = match spec.objectives.first().map(|o| o.direction) {
+            Some(super::space::Direction::Max) => -1.0,
+            _ => 1.0,
+        };
+        let mut best = f64::INFINITY;
+        let mut steps = Vec::new();
+        for m in flagged {
+            if m.objectives[0] < best {
+                best = m.objectives[0];
+                steps.push((m.number, sign * best));
+            }
+        }
+        steps
     }
 
     /// The Pareto front (trial numbers, ascending), as
@@ -286,8 +347,10 @@ mod tests {
                     assert_eq!(ranking.top(j), top, "objective {j}, trial {number}");
                 }
             }
-            // Only leaders stay: the members are the front and the top k.
+            // Only leaders stay: the members are the front, the top k and
+            // the best-so-far line's steps.
             let mut leading: Vec<i64> = ranking.front();
+            leading.extend(ranking.best_line(&spec).iter().map(|s| s.0));
             for j in 0..spec.objectives.len() {
                 leading.extend(ranking.top(j));
             }
@@ -298,6 +361,88 @@ mod tests {
             assert_eq!(members, leading);
             // Of 400 random trials far fewer than all ever led.
             assert!(kept < 200, "{kept} of 400 entered");
+        }
+    }
+
+    /// The best-so-far line of the completed trials, by reading all of them
+    /// in number order.
+    fn line_of(spec: &StudySpec, done: &[(i64, Metrics)]) -> Vec<(i64, f64)> {
+        let mut sorted: Vec<&(i64, Metrics)> = done.iter().collect();
+        sorted.sort_by_key(|(n, _)| *n);
+        let minimise = spec.objectives[0].direction == crate::study::space::Direction::Min;
+        let mut best: Option<f64> = None;
+        let mut steps = Vec::new();
+        for (n, m) in sorted {
+            let Some(&v) = m.get(&spec.objectives[0].metric) else {
+                continue;
+            };
+            if v.is_finite()
+                && pareto::violation(spec, m) == 0.0
+                && best.is_none_or(|b| if minimise { v < b } else { v > b })
+            {
+                best = Some(v);
+                steps.push((*n, v));
+            }
+        }
+        steps
+    }
+
+    /// Trials completing in any order, some offered by a stale writer: the
+    /// line read from the ranking's steps is the line of all completed
+    /// trials in number order, after every trial.
+    #[test]
+    fn best_line_is_the_line_of_all_completed_trials() {
+        let min2 = r#"[{"metric":"te_rms_um","direction":"min"},{"metric":"mesh_line_um","direction":"min"}]"#;
+        let max1 = r#"[{"metric":"mesh_line_um","direction":"max"}]"#;
+        for (objectives, constraints, seed) in [
+            (min2, "[]", 1),
+            (min2, r#"[{"metric":"ms","max":1.35}]"#, 2),
+            (max1, r#"[{"metric":"ms","min":1.2}]"#, 3),
+        ] {
+            let spec = spec(objectives, constraints, 2);
+            let mut rng = Rng::new(seed);
+            let n = 300;
+            let drawn: Vec<Metrics> = (0..n).map(|_| draw(&mut rng)).collect();
+            // Completion order: numbers shuffled within windows of 40, as
+            // parallel workers finish them, and a few NaN results.
+            let mut order: Vec<i64> = (0..n as i64).collect();
+            for chunk in order.chunks_mut(40) {
+                for i in (1..chunk.len()).rev() {
+                    let j = (rng.uniform() * (i + 1) as f64) as usize;
+                    chunk.swap(i, j.min(i));
+                }
+            }
+            let mut shared = Ranking::new(&spec, Vec::new());
+            let mut done: Vec<(i64, Metrics)> = Vec::new();
+            let mut steps_seen = 0;
+            for (k, &number) in order.iter().enumerate() {
+                let mut m = drawn[number as usize].clone();
+                if number % 37 == 5 {
+                    m.insert(spec.objectives[0].metric.clone(), f64::NAN);
+                }
+                let mut view = shared.clone();
+                if k % 4 == 3 {
+                    // A stale writer: the last two offers are not in its view.
+                    let recent: Vec<i64> = order[k.saturating_sub(2)..k].to_vec();
+                    view.members.retain(|x| !recent.contains(&x.number));
+                }
+                let (_, change) = view.offer(&spec, number, &m);
+                shared
+                    .members
+                    .retain(|x| !change.removed.contains(&x.number));
+                for u in change.upserts {
+                    match shared.members.iter_mut().find(|x| x.number == u.number) {
+                        Some(x) => *x = u,
+                        None => shared.members.push(u),
+                    }
+                }
+                done.push((number, m));
+                let line = shared.best_line(&spec);
+                assert_eq!(line, line_of(&spec, &done), "after trial {number} ({k}th)");
+                steps_seen = steps_seen.max(line.len());
+            }
+            // The line has steps to check, and far fewer than the trials.
+            assert!((3..60).contains(&steps_seen), "{steps_seen} steps");
         }
     }
 

@@ -9,7 +9,9 @@ use feedopt::study::{sample, StudySpec};
 
 /// A study of `n` random designs whose results are written as a worker
 /// writes them but made up (TE RMS from the helix and grade, cost from the
-/// grade, every 97th failed), without simulating.
+/// grade, every 97th failed), without simulating. Each claimed batch is
+/// written in reverse, so that results arrive out of number order, as
+/// from parallel workers.
 pub async fn study(store: &Store, n: usize) -> (i64, StudySpec) {
     use feedopt::store::StudyOutcomes;
     use feedopt::study::{Metrics, Outcome};
@@ -23,6 +25,7 @@ pub async fn study(store: &Store, n: usize) -> (i64, StudySpec) {
         }
         let outcomes = claimed
             .iter()
+            .rev()
             .map(|c| {
                 let h = c.params["helix_deg"];
                 let outcome = if c.number % 97 == 5 {

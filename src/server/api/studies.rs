@@ -359,6 +359,10 @@ pub struct TrialDetail {
     pub artifacts: Option<crate::study::Artifacts>,
     /// `stored` or `recomputed` (`null` without artifacts).
     pub artifacts_source: Option<crate::server::artifacts::ArtifactsSource>,
+    /// Each order's amplitude (to f32 precision) for the three signals, as
+    /// stored with every done trial whether or not it keeps its plot data;
+    /// `null` for trials stored before they were kept.
+    pub order_amplitudes: Option<crate::study::order_amplitudes::OrderAmplitudes>,
 }
 
 #[utoipa::path(get, path = "/v1/studies/{id}/trials/{number}",
@@ -394,10 +398,12 @@ pub(super) async fn trial(
         Some((a, s)) => (Some(a), Some(s)),
         None => (None, None),
     };
+    let order_amplitudes = state.store.order_amplitudes(id, number).await?;
     Ok(Json(TrialDetail {
         trial: TrialView::from(&row),
         artifacts,
         artifacts_source,
+        order_amplitudes,
     }))
 }
 

@@ -1,17 +1,20 @@
 //! The plots of a study page for studies too large to draw point by point:
-//! the trials stream from the store in keyset pages into density grids
-//! (the objective history, the two objectives, each varying parameter
-//! against the first), a one-in-k sample for the parallel coordinates, and
-//! the best-so-far line; the best trial and the front, from the study's
-//! ranking, are drawn on top. Memory and page size are those of the grids
-//! and the sample, whatever the number of trials; every plot says how many
-//! trials it shows.
+//! density grids (the objective history, the two objectives, each varying
+//! parameter against the first) of the study's trials, or of every s-th
+//! trial in number order above [`DENSITY_TRIALS`] (read by number through
+//! the index, the typed objective columns and the parameters alone); a
+//! one-in-k sample for the parallel coordinates; the best-so-far line from
+//! the steps the study's ranking keeps; the best trial and the front, from
+//! the same ranking, drawn on top. The page's reads, memory and size are
+//! those of the sample, the grids and the ranking, whatever the number of
+//! trials; every plot says how many trials it shows, and of how many.
 
 use super::density::{grid_series, Grid};
 use super::plot::{Plot, Series};
 use super::{parallel, COLORS};
 use crate::report::study::Summary;
 use crate::server::{ApiError, AppState};
+use crate::store::Store;
 use crate::study::pareto::violation;
 use crate::study::space::{Direction, Param};
 use crate::study::{StudySpec, TrialState};
@@ -20,8 +23,74 @@ use std::fmt::Write as _;
 /// Finished trials above which a study page draws densities.
 pub const LARGE_STUDY_TRIALS: i64 = 5000;
 
-/// Trials read per page while the grids fill.
+/// Trials the density grids count at most: above it they count every s-th
+/// trial by number (s the least that keeps them at or below this), and
+/// say so.
+pub const DENSITY_TRIALS: i64 = 20_000;
+
+/// Trials read per page while an older study's best-so-far line is drawn
+/// from its trials.
 const PAGE_ROWS: usize = 2000;
+
+/// "1st", "2nd", "3rd", "4th", "11th", "21st", ...
+fn ordinal(n: i64) -> String {
+    let suffix = match (n % 10, n % 100) {
+        (_, 11..=13) => "th",
+        (1, _) => "st",
+        (2, _) => "nd",
+        (3, _) => "rd",
+        _ => "th",
+    };
+    format!("{n}{suffix}")
+}
+
+/// The trials a plot counts: "12 000 trials" or "19 998 of 1 000 000
+/// trials, every 50th".
+fn counted(inside: u64, stride: i64, total: i64) -> String {
+    if stride == 1 {
+        format!("{inside} trials")
+    } else {
+        format!("{inside} of {total} trials, every {}", ordinal(stride))
+    }
+}
+
+/// The steps of the best-so-far line of a study whose ranking does not
+/// keep them (created before it did): from every trial, in number order.
+pub async fn line_from_trials(
+    store: &Store,
+    id: i64,
+    spec: &StudySpec,
+) -> Result<Vec<(i64, f64)>, ApiError> {
+    let obj0 = spec.objectives[0].metric.as_str();
+    let minimise = spec.objectives[0].direction == Direction::Min;
+    let mut steps = Vec::new();
+    let mut best: Option<f64> = None;
+    let mut after = None;
+    loop {
+        let rows = store.trials_after(id, after, PAGE_ROWS).await?;
+        for t in &rows {
+            let Some(m) = t.metrics.as_ref().filter(|_| t.state == TrialState::Done) else {
+                continue;
+            };
+            let Some(&v0) = m.get(obj0) else {
+                continue;
+            };
+            // An infeasible trial never improves it.
+            if v0.is_finite()
+                && violation(spec, m) == 0.0
+                && best.is_none_or(|b| if minimise { v0 < b } else { v0 > b })
+            {
+                best = Some(v0);
+                steps.push((t.number, v0));
+            }
+        }
+        after = rows.last().map(|r| r.number);
+        if rows.len() < PAGE_ROWS {
+            break;
+        }
+    }
+    Ok(steps)
+}
 
 fn plot(title: &str, x: &str, y: &str, series: &[Series], log_x: bool) -> String {
     Plot {
@@ -63,53 +132,43 @@ pub async fn plots(
         .iter()
         .map(|(_, p)| Grid::new(p.bounds(), range0, log(p)))
         .collect();
-    // One trial in `stride` for the parallel coordinates, at most MAX_LINES.
-    let stride = (total as usize).div_ceil(parallel::MAX_LINES).max(1) as i64;
-    let mut sample = Vec::new();
-    let mut best_line: Vec<(f64, f64)> = Vec::new();
-    let mut best: Option<f64> = None;
-    let minimise = spec.objectives[0].direction == Direction::Min;
-    let mut after = None;
-    loop {
-        let rows = store.trials_after(id, after, PAGE_ROWS).await?;
-        for t in &rows {
-            if t.number % stride == 0 {
-                sample.push(t.clone());
-            }
-            let Some(m) = t.metrics.as_ref().filter(|_| t.state == TrialState::Done) else {
-                continue;
-            };
-            let Some(v0) = m.get(obj0).copied() else {
-                continue;
-            };
-            history.add(t.number as f64, v0);
-            if let (Some(g), Some(v1)) = (pair.as_mut(), obj1.and_then(|o| m.get(o))) {
-                g.add(v0, *v1);
-            }
-            for ((name, _), g) in varying.iter().zip(by_param.iter_mut()) {
-                if let Some(x) = t.params.get(*name) {
-                    g.add(*x, v0);
-                }
-            }
-            // The best feasible so far (an infeasible trial never improves
-            // it), a point where it changes.
-            if v0.is_finite() && violation(spec, m) == 0.0 {
-                let better = best.is_none_or(|b| if minimise { v0 < b } else { v0 > b });
-                if better {
-                    if let Some(b) = best {
-                        best_line.push((t.number as f64, b));
-                    }
-                    best = Some(v0);
-                    best_line.push((t.number as f64, v0));
-                }
-            }
+    // The grids count every `stride`-th trial: all of them up to
+    // DENSITY_TRIALS.
+    let stride = (total.max(0) as u64).div_ceil(DENSITY_TRIALS as u64).max(1) as i64;
+    let numbers: Vec<i64> = (0..total).step_by(stride as usize).collect();
+    for p in store.trial_points(id, &numbers).await? {
+        let [Some(v0), v1] = p.objectives else {
+            continue;
+        };
+        history.add(p.number as f64, v0);
+        if let (Some(g), Some(v1)) = (pair.as_mut(), v1) {
+            g.add(v0, v1);
         }
-        after = rows.last().map(|r| r.number);
-        if rows.len() < PAGE_ROWS {
-            break;
+        for ((name, _), g) in varying.iter().zip(by_param.iter_mut()) {
+            if let Some(x) = p.params.get(*name) {
+                g.add(*x, v0);
+            }
         }
     }
-    if let Some(b) = best {
+    // One trial in `lines` for the parallel coordinates, at most MAX_LINES.
+    let lines = (total.max(0) as u64)
+        .div_ceil(parallel::MAX_LINES as u64)
+        .max(1) as i64;
+    let sampled: Vec<i64> = (0..total).step_by(lines as usize).collect();
+    let sample = store.trials_numbered(id, &sampled).await?;
+    // The best feasible so far: a point where it changes, held to the end.
+    let steps = match store.best_line(id, spec).await? {
+        Some(steps) => steps,
+        None => line_from_trials(store, id, spec).await?,
+    };
+    let mut best_line: Vec<(f64, f64)> = Vec::new();
+    for (k, &(number, v)) in steps.iter().enumerate() {
+        if k > 0 {
+            best_line.push((number as f64, steps[k - 1].1));
+        }
+        best_line.push((number as f64, v));
+    }
+    if let Some(&(_, b)) = steps.last() {
         best_line.push(((total - 1) as f64, b));
     }
     // The best and the front on top.
@@ -117,9 +176,18 @@ pub async fn plots(
     pinned.extend(summary.best.as_ref().map(|b| b.number));
     let leaders = store.trials_numbered(id, &pinned).await?;
     let mut out = String::new();
+    let counts = if stride == 1 {
+        format!("{total} trials: the plots below count them into bins")
+    } else {
+        format!(
+            "{total} trials: the plots below count every {} trial ({} of them) into bins",
+            ordinal(stride),
+            numbers.len()
+        )
+    };
     let _ = write!(
         out,
-        "<p class=\"density-note\">{total} trials: the plots below count them into bins (darker holds more) instead of drawing each; the best trial and the Pareto front are drawn on top.</p>"
+        "<p class=\"density-note\">{counts} (darker holds more) instead of drawing each; the best-so-far line, the best trial and the Pareto front are drawn on top, from every trial.</p>"
     );
     let shades = history.series();
     let mut series = grid_series(&shades);
@@ -131,8 +199,8 @@ pub async fn plots(
     });
     out.push_str(&plot(
         &format!(
-            "objective history: {obj0} ({} trials, binned)",
-            history.inside
+            "objective history: {obj0} ({}, binned)",
+            counted(history.inside, stride, total)
         ),
         "trial number",
         obj0,
@@ -158,7 +226,10 @@ pub async fn plots(
             line: true,
         });
         out.push_str(&plot(
-            &format!("Pareto front ({} trials, binned)", g.inside),
+            &format!(
+                "Pareto front ({}, binned)",
+                counted(g.inside, stride, total)
+            ),
             obj0,
             o1,
             &series,
@@ -173,7 +244,8 @@ pub async fn plots(
     }
     let _ = write!(
         out,
-        "<p class=\"sample-note\">Parallel coordinates: every {stride}th trial ({} of {total}) and the best and the front.</p>",
+        "<p class=\"sample-note\">Parallel coordinates: every {} trial ({} of {total}) and the best and the front.</p>",
+        ordinal(lines),
         shown.len()
     );
     out.push_str(&parallel::parallel_coordinates(
@@ -185,7 +257,10 @@ pub async fn plots(
     for ((name, p), g) in varying.iter().zip(&by_param) {
         let shades = g.series();
         out.push_str(&plot(
-            &format!("{name} against {obj0} ({} trials, binned)", g.inside),
+            &format!(
+                "{name} against {obj0} ({}, binned)",
+                counted(g.inside, stride, total)
+            ),
             name,
             obj0,
             &grid_series(&shades),

@@ -5,7 +5,7 @@
 mod compare;
 mod density;
 mod frf;
-mod large;
+pub mod large;
 mod options;
 pub mod parallel;
 pub mod plot;
