@@ -7,7 +7,9 @@
 //!
 //! Run: cargo bench --bench scale   (SCALE_SIZES="10000 100000 1000000",
 //! SCALE_BACKENDS="sqlite postgres"; PostgreSQL as for the tests: the
-//! server of FEEDOPT_TEST_PG_URL, or a throwaway one with fsync on)
+//! server of FEEDOPT_TEST_PG_URL, or a throwaway one with fsync on;
+//! SCALE_DIR=dir keeps the SQLite files there and reads them again on the
+//! next run instead of filling them)
 
 #[path = "../tests/common/pg.rs"]
 mod pg;
@@ -170,8 +172,15 @@ fn main() {
         .collect();
     let backends = std::env::var("SCALE_BACKENDS").unwrap_or_else(|_| "sqlite".into());
     let rt = tokio::runtime::Runtime::new().expect("a runtime");
-    let dir = std::env::temp_dir().join(format!("feedopt-scale-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    // SCALE_DIR keeps the SQLite files there, and reads a file already
+    // there instead of filling it again (to time the reads alone).
+    let kept = std::env::var_os("SCALE_DIR").map(std::path::PathBuf::from);
+    let dir = kept.clone().unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("feedopt-scale-{}", std::process::id()))
+    });
+    if kept.is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
     std::fs::create_dir_all(&dir).expect("a temp dir");
     for backend in backends.split_whitespace() {
         let pg = match backend {
@@ -200,6 +209,11 @@ fn main() {
                 }
                 Some(pg) => (pg.database(&format!("feedopt_scale_{n}")), None),
             };
+            if kept.is_some() && file.as_ref().is_some_and(|f| f.exists()) {
+                println!("\n{n} trials: the file of an earlier run, read again");
+                serve_and_read(&url, 1, n);
+                continue;
+            }
             let (id, fill_s) = rt.block_on(fill(&url, n));
             let bytes: u64 = match &file {
                 Some(file) => ["", "-wal"]
@@ -218,17 +232,42 @@ fn main() {
                     size as u64
                 }),
             };
+            // A SQLite file holds free pages too (rows grow as results
+            // are written into them): the pages in use, apart.
+            let used = file.as_ref().map(|_| {
+                rt.block_on(async {
+                    let pool = sqlx::SqlitePool::connect(&url).await.expect("connect");
+                    let mut pages = [0i64; 3];
+                    for (k, pragma) in ["page_size", "page_count", "freelist_count"]
+                        .iter()
+                        .enumerate()
+                    {
+                        pages[k] = sqlx::query_scalar(&format!("PRAGMA {pragma}"))
+                            .fetch_one(&pool)
+                            .await
+                            .expect("a pragma");
+                    }
+                    pool.close().await;
+                    (pages[0] * (pages[1] - pages[2])) as f64
+                })
+            });
             println!(
-                "\n{n} trials: filled in {fill_s:.1} s ({:.0} trials/s); {} {:.1} MB, {:.2} kB a trial",
+                "\n{n} trials: filled in {fill_s:.1} s ({:.0} trials/s); {} {:.1} MB, {:.2} kB a trial{}",
                 n as f64 / fill_s,
                 if file.is_some() { "file" } else { "database" },
                 bytes as f64 / 1e6,
-                bytes as f64 / n as f64 / 1e3
+                bytes as f64 / n as f64 / 1e3,
+                used.map_or(String::new(), |u| format!(
+                    " ({:.2} kB a trial in pages in use)",
+                    u / n as f64 / 1e3
+                ))
             );
             serve_and_read(&url, id, n);
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    if kept.is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
 
 /// Start `feedopt serve` on `url` and time every read of study `id`.

@@ -70,7 +70,23 @@ for _ in $(seq 100); do grep -q http "$work/serve.out" && break; sleep 0.1; done
 addr=$(sed -n 's#.*http://\([^/]*\)/.*#\1#p' "$work/serve.out")
 echo "feedopt serve on the $last-trial study's database:"
 echo "  RSS when up: $(($(rss_kib $server) / 1024)) MiB"
-for path in /v1/studies/1 /v1/studies/1 /v1/studies/1/pareto /studies/1; do
+python3 - "$db" <<'PY'
+import sqlite3, sys
+c = sqlite3.connect(sys.argv[1])
+n, mean, top = c.execute("SELECT COUNT(*), AVG(LENGTH(order_amplitudes)), MAX(LENGTH(order_amplitudes)) FROM trials WHERE order_amplitudes IS NOT NULL").fetchone()
+kept = c.execute("SELECT COUNT(*) FROM artifacts").fetchone()[0]
+print(f"  order amplitudes stored for {n} trials, {mean:.0f} bytes a trial (at most {top}); plot data kept for {kept}")
+PY
+# A trial that did not lead is recomputed on its first read, then kept.
+other=$(python3 - "$db" <<'PY'
+import sqlite3, sys
+c = sqlite3.connect(sys.argv[1])
+print(c.execute("SELECT number FROM trials WHERE state = 'COMPLETE' AND id NOT IN (SELECT trial_id FROM artifacts) ORDER BY number DESC LIMIT 1").fetchone()[0])
+PY
+)
+for path in /v1/studies/1 /v1/studies/1 /v1/studies/1/pareto "/v1/studies/1/trials?limit=100" \
+    "/v1/studies/1/trials?sort=te_rms_um&limit=100" /v1/studies/1/trials/$other /v1/studies/1/trials/$other \
+    /studies/1 /studies/1 /v1/studies/1/trials.csv; do
     read -r code secs size < <(curl -s -o /dev/null -w "%{http_code} %{time_total} %{size_download}\n" "http://$addr$path")
     echo "  GET $path: $code in $(python3 -c "print(f'{$secs * 1e3:.1f}')") ms, $(python3 -c "print(f'{$size / 1e3:.1f}')") kB; RSS after: $(($(rss_kib $server) / 1024)) MiB"
 done
