@@ -75,13 +75,14 @@ import sqlite3, sys
 c = sqlite3.connect(sys.argv[1])
 n, mean, top = c.execute("SELECT COUNT(*), AVG(LENGTH(order_amplitudes)), MAX(LENGTH(order_amplitudes)) FROM trials WHERE order_amplitudes IS NOT NULL").fetchone()
 kept = c.execute("SELECT COUNT(*) FROM artifacts").fetchone()[0]
-print(f"  order amplitudes stored for {n} trials, {mean:.0f} bytes a trial (at most {top}); plot data kept for {kept}")
+print(f"  order amplitudes stored for {n} trials, {mean or 0:.0f} bytes a trial (at most {top or 0}); plot data kept for {kept}")
 PY
 # A trial that did not lead is recomputed on its first read, then kept.
 other=$(python3 - "$db" <<'PY'
 import sqlite3, sys
 c = sqlite3.connect(sys.argv[1])
-print(c.execute("SELECT number FROM trials WHERE state = 'COMPLETE' AND id NOT IN (SELECT trial_id FROM artifacts) ORDER BY number DESC LIMIT 1").fetchone()[0])
+row = c.execute("SELECT number FROM trials WHERE state = 'COMPLETE' AND id NOT IN (SELECT trial_id FROM artifacts) ORDER BY number DESC LIMIT 1").fetchone()
+print(row[0] if row else 0)
 PY
 )
 for path in /v1/studies/1 /v1/studies/1 /v1/studies/1/pareto "/v1/studies/1/trials?limit=100" \

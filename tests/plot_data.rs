@@ -354,7 +354,7 @@ fn a_large_study_page_draws_densities_of_every_trial() {
     );
     assert!(page.contains(&format!("helix_deg against te_rms_um {binned}")));
     assert!(page.contains("trials a bin") && page.contains("Pareto front trials:"));
-    assert!(page.contains(&format!("of {n}) and the best and the front")));
+    assert!(page.contains(&format!("of {n} finished) and the best and the front")));
 }
 
 /// A study past DENSITY_TRIALS is counted one trial in s by number (and
@@ -388,7 +388,7 @@ fn a_study_past_the_density_limit_counts_a_sample_and_says_so() {
     // Every 3rd trial (the least stride that keeps the count at or below
     // DENSITY_TRIALS), less the failed ones among them.
     let counted = (0..n).step_by(3).filter(|k| k % 97 != 5).count();
-    let binned = format!("({counted} of {n} trials, every 3rd, binned)");
+    let binned = format!("({counted} of {n} finished trials, every 3rd by number, binned)");
     assert!(
         page.contains(&format!("objective history: te_rms_um {binned}")),
         "no sampled history: {binned}"
@@ -396,8 +396,45 @@ fn a_study_past_the_density_limit_counts_a_sample_and_says_so() {
     assert!(page.contains(&format!("Pareto front {binned}")));
     assert!(page.contains(&format!("helix_deg against te_rms_um {binned}")));
     assert!(page.contains(&format!(
-        "count every 3rd trial ({} of them) into bins",
-        n.div_ceil(3)
+        "{n} finished trials: the plots below count every 3rd trial by number (the {counted} of them done) into bins"
     )));
-    assert!(page.contains("best feasible so far") && page.contains("Pareto front trials:"));
+    assert!(page.contains("Pareto front trials:"));
+}
+
+/// A running study of many trials, few of them finished: the grids count
+/// every finished trial (the stride comes from the finished, not from the
+/// trials created), and the plots span the numbers that have finished.
+#[test]
+fn a_running_study_counts_its_finished_trials_not_its_created_ones() {
+    let dir = TempDir::new("plot-data-running");
+    let url = dir.sqlite("running.db");
+    let rt = runtime();
+    let (n, done) = (60_000, 6_000);
+    let id = rt.block_on(async {
+        let store = Store::open(&url).await.unwrap();
+        common::synthetic::study_done(&store, n, done).await.0
+    });
+    let (mut server, addr, _) = spawn_serve(&["--db", &url, "--no-local-workers"], None);
+    let (code, head, page) = request(&addr, "GET", &format!("/studies/{id}"), None, &[]);
+    let _ = server.kill();
+    let _ = server.wait();
+    assert_eq!(code, 200);
+    let page = if head
+        .to_ascii_lowercase()
+        .contains("transfer-encoding: chunked")
+    {
+        dechunk(&page)
+    } else {
+        page
+    };
+    let counted = (0..done).filter(|k| k % 97 != 5).count();
+    let binned = format!("({counted} trials, binned)");
+    assert!(
+        page.contains(&format!("objective history: te_rms_um {binned}")),
+        "not every finished trial counted: {binned}"
+    );
+    assert!(page.contains(&format!(
+        "{done} finished trials: the plots below count them into bins"
+    )));
+    assert!(page.contains(&format!("of {done} finished) and the best and the front")));
 }

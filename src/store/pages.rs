@@ -22,7 +22,8 @@ pub struct TrialPoint {
     pub objectives: [Option<f64>; 2],
 }
 
-/// Trial numbers per query of [`Store::trial_points`].
+/// Trial numbers per query of [`Store::trial_points`] on SQLite (1001
+/// parameters: inside the 32 766 of the SQLite that sqlx builds in).
 const POINTS_CHUNK: usize = 1000;
 
 impl Store {
@@ -181,27 +182,57 @@ impl Store {
         id: i64,
         numbers: &[i64],
     ) -> Result<Vec<TrialPoint>, StoreError> {
+        macro_rules! point {
+            ($r:expr) => {{
+                let r = $r;
+                let params: String = r.try_get(1)?;
+                TrialPoint {
+                    number: r.try_get(0)?,
+                    params: stored_params(&params)?,
+                    objectives: [r.try_get(2)?, r.try_get(3)?],
+                }
+            }};
+        }
         let mut out = Vec::with_capacity(numbers.len());
-        for chunk in numbers.chunks(POINTS_CHUNK) {
-            let marks: Vec<String> = (0..chunk.len()).map(|i| format!("${}", i + 2)).collect();
-            let sql = format!(
-                "SELECT number, params, objective_0, objective_1 FROM trials WHERE study_id = $1 AND number IN ({}) ORDER BY number",
-                marks.join(", ")
-            );
-            with_pool!(self, pool => {
-                let mut q = sqlx::query(&sql).bind(id);
-                for n in chunk {
-                    q = q.bind(*n);
+        match &self.backend {
+            Backend::Sqlite(pool) => {
+                for chunk in numbers.chunks(POINTS_CHUNK) {
+                    let marks: Vec<String> =
+                        (0..chunk.len()).map(|i| format!("${}", i + 2)).collect();
+                    let sql = format!(
+                        "SELECT number, params, objective_0, objective_1 FROM trials WHERE study_id = $1 AND number IN ({})",
+                        marks.join(", ")
+                    );
+                    let mut q = sqlx::query(&sql).bind(id);
+                    for n in chunk {
+                        q = q.bind(*n);
+                    }
+                    for r in q.fetch_all(pool).await? {
+                        out.push(point!(&r));
+                    }
                 }
-                for r in q.fetch_all(pool).await? {
-                    let params: String = r.try_get(1)?;
-                    out.push(TrialPoint {
-                        number: r.try_get(0)?,
-                        params: stored_params(&params)?,
-                        objectives: [r.try_get(2)?, r.try_get(3)?],
-                    });
+            }
+            // One lookup of the (study_id, number) index per number, as
+            // a lateral join: a long IN list, or a plain join, leaves the
+            // plan to the table's statistics, which after a bulk write
+            // (before autovacuum analyses it) chose a scan of the whole
+            // study (155 ms a list of 1000 at 100 000 trials; 134 ms for
+            // all 20 000 numbers as lookups).
+            Backend::Postgres(pool) => {
+                let rows = sqlx::query(
+                    "SELECT t.number, t.params, t.objective_0, t.objective_1
+                     FROM UNNEST(CAST($2 AS BIGINT[])) AS s(number)
+                     CROSS JOIN LATERAL (SELECT number, params, objective_0, objective_1 FROM trials
+                                         WHERE study_id = $1 AND number = s.number LIMIT 1) AS t",
+                )
+                .bind(id)
+                .bind(numbers)
+                .fetch_all(pool)
+                .await?;
+                for r in &rows {
+                    out.push(point!(r));
                 }
-            });
+            }
         }
         out.sort_by_key(|p| p.number);
         Ok(out)

@@ -65,20 +65,21 @@ impl Open {
 }
 
 /// Read study `$study`'s ranking inside `$tx` if the study is ranked (on
-/// PostgreSQL its row locked, so that writers of one study rank in turn),
+/// PostgreSQL its row locked, so that writers of one study rank in turn;
+/// without the best-so-far line's steps for a study created before them),
 /// with its spec as stored (`&Arc<StudySpec>`): `Option<Open>`.
 macro_rules! open_ranking {
     ($tx:expr, $lock:expr, $study:expr, $spec:expr) => {{
-        let ranked: Option<i64> = sqlx::query(&format!(
-            "SELECT ranked FROM studies WHERE id = $1 {}",
+        let flags: Option<(i64, i64)> = sqlx::query(&format!(
+            "SELECT ranked, best_line FROM studies WHERE id = $1 {}",
             $lock
         ))
         .bind($study)
         .fetch_optional(&mut *$tx)
         .await?
-        .map(|r| r.try_get(0))
+        .map(|r| Ok::<_, sqlx::Error>((r.try_get(0)?, r.try_get(1)?)))
         .transpose()?;
-        if ranked == Some(1) {
+        if let Some((1, best_line)) = flags {
             let spec: &std::sync::Arc<$crate::study::StudySpec> = $spec;
             let rows = sqlx::query(&format!(
                 "SELECT {} FROM study_ranks WHERE study_id = $1",
@@ -91,7 +92,10 @@ macro_rules! open_ranking {
                 .iter()
                 .map(|r| $crate::store::ranks::member_row!(r))
                 .collect::<Result<Vec<_>, StoreError>>()?;
-            let ranking = $crate::study::ranking::Ranking::new(spec, members);
+            let mut ranking = $crate::study::ranking::Ranking::new(spec, members);
+            if best_line != 1 {
+                ranking = ranking.without_steps();
+            }
             Some($crate::store::ranks::Open {
                 spec: spec.clone(),
                 ranking,

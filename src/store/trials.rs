@@ -26,8 +26,9 @@ type Written<'a> = (i64, &'a str, f64, [Option<f64>; 2], Option<Vec<u8>>);
 pub(super) const ADD_PROGRESS: &str =
     "UPDATE studies SET trials_done = trials_done + $1, trials_failed = trials_failed + $2 WHERE id = $3";
 
-/// Completed trials written by one statement, at most (5 parameters each:
-/// well inside both backends' limits on parameters).
+/// Completed trials written by one statement, at most (6 parameters each,
+/// 1539 in all: inside PostgreSQL's 65 535 and the 32 766 of the SQLite
+/// that sqlx builds in, not SQLite's oldest limit of 999).
 const WRITE_CHUNK: usize = 256;
 
 /// Write a trial's plot data (replacing any) inside `$tx`.
@@ -370,21 +371,42 @@ impl Store {
         numbers.sort_unstable();
         numbers.dedup();
         let mut out = Vec::with_capacity(numbers.len());
-        for chunk in numbers.chunks(super::studies::INSERT_CHUNK) {
-            let marks: Vec<String> = (0..chunk.len()).map(|i| format!("${}", i + 2)).collect();
-            let sql = format!(
-                "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 AND number IN ({}) ORDER BY number",
-                marks.join(", ")
-            );
-            with_pool!(self, pool => {
-                let mut q = sqlx::query(&sql).bind(id);
-                for n in chunk {
-                    q = q.bind(*n);
+        match &self.backend {
+            Backend::Sqlite(pool) => {
+                for chunk in numbers.chunks(super::studies::INSERT_CHUNK) {
+                    let marks: Vec<String> =
+                        (0..chunk.len()).map(|i| format!("${}", i + 2)).collect();
+                    let sql = format!(
+                        "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 AND number IN ({}) ORDER BY number",
+                        marks.join(", ")
+                    );
+                    let mut q = sqlx::query(&sql).bind(id);
+                    for n in chunk {
+                        q = q.bind(*n);
+                    }
+                    for r in q.fetch_all(pool).await? {
+                        out.push(trial_row!(&r)?);
+                    }
                 }
-                for r in q.fetch_all(pool).await? {
-                    out.push(trial_row!(&r)?);
+            }
+            // One lookup of the (study_id, number) index per number (see
+            // Store::trial_points: a long IN list leaves the plan to the
+            // statistics).
+            Backend::Postgres(pool) => {
+                let rows = sqlx::query(
+                    "SELECT t.number, t.state, t.params, t.metrics, t.error, t.wall_ms
+                     FROM UNNEST(CAST($2 AS BIGINT[])) AS s(number)
+                     CROSS JOIN LATERAL (SELECT * FROM trials WHERE study_id = $1 AND number = s.number LIMIT 1) AS t
+                     ORDER BY t.number",
+                )
+                .bind(id)
+                .bind(&numbers)
+                .fetch_all(pool)
+                .await?;
+                for r in &rows {
+                    out.push(trial_row!(r)?);
                 }
-            });
+            }
         }
         Ok(out)
     }

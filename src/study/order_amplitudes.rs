@@ -54,7 +54,9 @@ fn lines(orders: &[OrderLine]) -> Vec<LineAmplitude> {
         .map(|o| LineAmplitude {
             label: o.label,
             k: o.k,
-            amplitude: o.amplitude.filter(|a| a.is_finite()).map(|a| a as f32),
+            // (An amplitude beyond f32's range, which no drive has, is
+            // stored as unresolved rather than as infinite.)
+            amplitude: o.amplitude.map(|a| a as f32).filter(|a| a.is_finite()),
         })
         .collect()
 }

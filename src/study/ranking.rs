@@ -20,8 +20,8 @@
 //! changes no answer.
 //!
 //! The ranking also holds the steps of the best-so-far line in trial-number
-//! order (the trials whose first objective beats, strictly and feasibly,
-//! every completed trial numbered before them): a trial completing out of
+//! order (the feasible trials whose first objective beats, strictly, every
+//! feasible completed trial numbered before them): a trial completing out of
 //! order enters when it beats the steps before it and removes the later
 //! steps it beats. The line over a million trials is read from its dozen
 //! steps, not from the trials.
@@ -74,6 +74,9 @@ pub struct Ranking {
     top_k: usize,
     objectives: usize,
     members: Vec<Member>,
+    /// Whether the best-so-far line's steps are kept (a study created
+    /// before they were has none to build on).
+    steps: bool,
 }
 
 /// Objectives a ranking can track (one bit each in [`Member::leads`]).
@@ -89,15 +92,26 @@ impl Ranking {
             top_k: spec.plot_data.top_k.max(1) as usize,
             objectives: spec.objectives.len().min(MAX_OBJECTIVES),
             members,
+            steps: true,
         }
+    }
+
+    /// The same ranking without the best-so-far line's steps: for a study
+    /// whose members were kept before the steps were (its line is read
+    /// from its trials; steps from the trials written since would be
+    /// wrong, counted from a line that misses the earlier trials).
+    pub fn without_steps(mut self) -> Self {
+        self.steps = false;
+        self
     }
 
     pub fn members(&self) -> &[Member] {
         &self.members
     }
 
-    /// Offer a completed trial's metrics; returns whether it entered (it
-    /// leads now) and what changed.
+    /// Offer a completed trial's metrics; returns whether it leads now (on
+    /// the front or among a top k: whether it keeps its plot data; a step
+    /// of the best-so-far line alone does not) and what changed.
     pub fn offer(&mut self, spec: &StudySpec, number: i64, metrics: &Metrics) -> (bool, Change) {
         let mut objs = objectives(spec, metrics);
         objs.truncate(self.objectives);
@@ -163,15 +177,20 @@ impl Ranking {
         // beats, or ties, are not any more. (The least value before it
         // among the flagged is the least among all completed trials before
         // it, which a true step holds, surplus or not.)
-        if let Some(&v) = new.objectives.first().filter(|v| v.is_finite()) {
+        let leads = new.front || new.leads != 0;
+        if let Some(&v) = new
+            .objectives
+            .first()
+            .filter(|v| v.is_finite() && self.steps)
+        {
             if new.violation == 0.0 {
-                let before = self
+                let least_before = self
                     .members
                     .iter()
                     .filter(|m| m.leads & STEP != 0 && m.number < new.number)
                     .map(|m| m.objectives[0])
                     .fold(f64::INFINITY, f64::min);
-                if v < before {
+                if v < least_before {
                     new.leads |= STEP;
                     for m in self.members.iter_mut() {
                         if m.leads & STEP != 0 && m.number > new.number && m.objectives[0] >= v {
@@ -197,7 +216,7 @@ impl Ranking {
             change.upserts.push(new.clone());
             self.members.push(new);
         }
-        (entered, change)
+        (leads, change)
     }
 
     /// The best trial on the first objective (feasible first, then by
@@ -444,6 +463,50 @@ mod tests {
             // The line has steps to check, and far fewer than the trials.
             assert!((3..60).contains(&steps_seen), "{steps_seen} steps");
         }
+    }
+
+    /// A trial that is only a step of the line is kept as a member but
+    /// keeps no plot data; a ranking without steps keeps none.
+    #[test]
+    fn a_step_alone_keeps_no_plot_data_and_old_studies_keep_no_steps() {
+        let spec = spec(r#"[{"metric":"te_rms_um","direction":"min"}]"#, "[]", 1);
+        let te = |v: f64| {
+            let mut m = Metrics::new();
+            m.insert("te_rms_um".into(), v);
+            m
+        };
+        let mut ranking = Ranking::new(&spec, Vec::new());
+        assert!(ranking.offer(&spec, 10, &te(1.0)).0);
+        // Trial 5 finishes later, worse than 10 but before it by number.
+        let (leads, change) = ranking.offer(&spec, 5, &te(2.0));
+        assert!(!leads, "a step alone keeps no plot data");
+        assert_eq!(change.upserts.len(), 1);
+        assert_eq!(change.upserts[0].leads, STEP);
+        assert_eq!(ranking.best_line(&spec), vec![(5, 2.0), (10, 1.0)]);
+        // Trial 7 beats 5: 5 stays the first step, 7 the second; 10 is
+        // still better than both.
+        assert!(!ranking.offer(&spec, 7, &te(1.5)).0);
+        assert_eq!(
+            ranking.best_line(&spec),
+            vec![(5, 2.0), (7, 1.5), (10, 1.0)]
+        );
+        // Trial 6 ties 5: no step (strictly better only).
+        ranking.offer(&spec, 6, &te(2.0));
+        assert_eq!(ranking.best_line(&spec).len(), 3);
+        // Trial 3 at 1.2 removes 5 and 7 (it beats them, before them).
+        ranking.offer(&spec, 3, &te(1.2));
+        assert_eq!(ranking.best_line(&spec), vec![(3, 1.2), (10, 1.0)]);
+        assert!(ranking
+            .members()
+            .iter()
+            .all(|m| m.number != 5 && m.number != 7));
+
+        let mut old = Ranking::new(&spec, Vec::new()).without_steps();
+        for (n, v) in [(4, 3.0), (2, 2.0), (9, 1.0)] {
+            old.offer(&spec, n, &te(v));
+        }
+        assert!(old.best_line(&spec).is_empty());
+        assert!(old.members().iter().all(|m| m.leads & STEP == 0));
     }
 
     /// Two writers that each miss the other's trial keep a surplus, never

@@ -13,13 +13,24 @@ use feedopt::study::{sample, StudySpec};
 /// written in reverse, so that results arrive out of number order, as
 /// from parallel workers.
 pub async fn study(store: &Store, n: usize) -> (i64, StudySpec) {
+    study_done(store, n, n).await
+}
+
+/// [`study`] with only its first `done` trials (claimed lowest number
+/// first, as workers claim them) written: a study still running.
+pub async fn study_done(store: &Store, n: usize, done: usize) -> (i64, StudySpec) {
     use feedopt::store::StudyOutcomes;
     use feedopt::study::{Metrics, Outcome};
     let spec: StudySpec =
         serde_json::from_str(&SpecBuilder::new(n).sampler("random").json()).unwrap();
     let id = store.create_study(&spec, &sample(&spec)).await.unwrap();
-    loop {
-        let claimed = store.claim(Some(id), 500, "w").await.unwrap();
+    let mut written = 0;
+    while written < done {
+        let claimed = store
+            .claim(Some(id), (done - written).min(500), "w")
+            .await
+            .unwrap();
+        written += claimed.len();
         if claimed.is_empty() {
             break;
         }
@@ -59,6 +70,8 @@ pub async fn study(store: &Store, n: usize) -> (i64, StudySpec) {
         }];
         store.complete("w", &batch).await.unwrap();
     }
-    store.finish_if_done(id).await.unwrap();
+    if done == n {
+        store.finish_if_done(id).await.unwrap();
+    }
     (id, spec)
 }

@@ -361,7 +361,8 @@ pub struct TrialDetail {
     pub artifacts_source: Option<crate::server::artifacts::ArtifactsSource>,
     /// Each order's amplitude (to f32 precision) for the three signals, as
     /// stored with every done trial whether or not it keeps its plot data;
-    /// `null` for trials stored before they were kept.
+    /// `null` unless the trial is done, and for trials stored before they
+    /// were kept.
     pub order_amplitudes: Option<crate::study::order_amplitudes::OrderAmplitudes>,
 }
 

@@ -45,12 +45,15 @@ fn ordinal(n: i64) -> String {
 }
 
 /// The trials a plot counts: "12 000 trials" or "19 998 of 1 000 000
-/// trials, every 50th".
-fn counted(inside: u64, stride: i64, total: i64) -> String {
+/// finished trials, every 50th by number".
+fn counted(inside: u64, stride: i64, finished: i64) -> String {
     if stride == 1 {
         format!("{inside} trials")
     } else {
-        format!("{inside} of {total} trials, every {}", ordinal(stride))
+        format!(
+            "{inside} of {finished} finished trials, every {} by number",
+            ordinal(stride)
+        )
     }
 }
 
@@ -120,7 +123,36 @@ pub async fn plots(
         return Ok("<p>No trial has finished with a value of the first objective yet.</p>".into());
     };
     let range1 = store.objective_range(id, 1).await?;
-    let mut history = Grid::new((0.0, (total - 1).max(1) as f64), range0, false);
+    // The grids count every `stride`-th trial by number: all of them up
+    // to DENSITY_TRIALS finished. Trials are claimed lowest number first,
+    // so a running study's finished trials lie among its first numbers:
+    // at most twice DENSITY_TRIALS numbers are read.
+    let finished = summary.completed + summary.failed;
+    let stride = (finished.max(0) as u64)
+        .div_ceil(DENSITY_TRIALS as u64)
+        .max(1) as i64;
+    let numbers: Vec<i64> = (0..total)
+        .step_by(stride as usize)
+        .take(2 * DENSITY_TRIALS as usize)
+        .collect();
+    let points = store.trial_points(id, &numbers).await?;
+    let steps = match store.best_line(id, spec).await? {
+        Some(steps) => steps,
+        None => line_from_trials(store, id, spec).await?,
+    };
+    // The trial numbers the plots span: up to the last one read that is
+    // done (the study's last, once it has finished).
+    let horizon = if finished >= total {
+        total
+    } else {
+        points
+            .iter()
+            .rev()
+            .find(|p| p.objectives[0].is_some())
+            .map_or(total, |p| p.number + 1)
+            .max(steps.last().map_or(0, |s| s.0 + 1))
+    };
+    let mut history = Grid::new((0.0, (horizon - 1).max(1) as f64), range0, false);
     let mut pair = range1.map(|r1| Grid::new(range0, r1, false));
     let varying: Vec<(&str, &Param)> = spec
         .parameters()
@@ -132,11 +164,7 @@ pub async fn plots(
         .iter()
         .map(|(_, p)| Grid::new(p.bounds(), range0, log(p)))
         .collect();
-    // The grids count every `stride`-th trial: all of them up to
-    // DENSITY_TRIALS.
-    let stride = (total.max(0) as u64).div_ceil(DENSITY_TRIALS as u64).max(1) as i64;
-    let numbers: Vec<i64> = (0..total).step_by(stride as usize).collect();
-    for p in store.trial_points(id, &numbers).await? {
+    for p in points {
         let [Some(v0), v1] = p.objectives else {
             continue;
         };
@@ -150,17 +178,18 @@ pub async fn plots(
             }
         }
     }
-    // One trial in `lines` for the parallel coordinates, at most MAX_LINES.
-    let lines = (total.max(0) as u64)
+    // One trial in `lines` for the parallel coordinates, at most MAX_LINES
+    // of the finished.
+    let lines = (finished.max(0) as u64)
         .div_ceil(parallel::MAX_LINES as u64)
         .max(1) as i64;
-    let sampled: Vec<i64> = (0..total).step_by(lines as usize).collect();
-    let sample = store.trials_numbered(id, &sampled).await?;
+    let sampled: Vec<i64> = (0..horizon)
+        .step_by(lines as usize)
+        .take(2 * parallel::MAX_LINES)
+        .collect();
+    let mut sample = store.trials_numbered(id, &sampled).await?;
+    sample.retain(|t| matches!(t.state, TrialState::Done | TrialState::Failed));
     // The best feasible so far: a point where it changes, held to the end.
-    let steps = match store.best_line(id, spec).await? {
-        Some(steps) => steps,
-        None => line_from_trials(store, id, spec).await?,
-    };
     let mut best_line: Vec<(f64, f64)> = Vec::new();
     for (k, &(number, v)) in steps.iter().enumerate() {
         if k > 0 {
@@ -169,7 +198,7 @@ pub async fn plots(
         best_line.push((number as f64, v));
     }
     if let Some(&(_, b)) = steps.last() {
-        best_line.push(((total - 1) as f64, b));
+        best_line.push(((horizon - 1) as f64, b));
     }
     // The best and the front on top.
     let mut pinned = summary.pareto.clone();
@@ -177,12 +206,12 @@ pub async fn plots(
     let leaders = store.trials_numbered(id, &pinned).await?;
     let mut out = String::new();
     let counts = if stride == 1 {
-        format!("{total} trials: the plots below count them into bins")
+        format!("{finished} finished trials: the plots below count them into bins")
     } else {
         format!(
-            "{total} trials: the plots below count every {} trial ({} of them) into bins",
+            "{finished} finished trials: the plots below count every {} trial by number (the {} of them done) into bins",
             ordinal(stride),
-            numbers.len()
+            history.inside
         )
     };
     let _ = write!(
@@ -200,7 +229,7 @@ pub async fn plots(
     out.push_str(&plot(
         &format!(
             "objective history: {obj0} ({}, binned)",
-            counted(history.inside, stride, total)
+            counted(history.inside, stride, finished)
         ),
         "trial number",
         obj0,
@@ -228,7 +257,7 @@ pub async fn plots(
         out.push_str(&plot(
             &format!(
                 "Pareto front ({}, binned)",
-                counted(g.inside, stride, total)
+                counted(g.inside, stride, finished)
             ),
             obj0,
             o1,
@@ -244,7 +273,7 @@ pub async fn plots(
     }
     let _ = write!(
         out,
-        "<p class=\"sample-note\">Parallel coordinates: every {} trial ({} of {total}) and the best and the front.</p>",
+        "<p class=\"sample-note\">Parallel coordinates: every {} trial by number ({} of {finished} finished) and the best and the front.</p>",
         ordinal(lines),
         shown.len()
     );
@@ -259,7 +288,7 @@ pub async fn plots(
         out.push_str(&plot(
             &format!(
                 "{name} against {obj0} ({}, binned)",
-                counted(g.inside, stride, total)
+                counted(g.inside, stride, finished)
             ),
             name,
             obj0,
