@@ -191,7 +191,48 @@ fn leading_trials_keep_plot_data_and_the_rest_recompute_to_the_byte() {
             serde_json::from_value(first["order_amplitudes"].clone()).unwrap();
         assert_eq!(Some(api), store.order_amplitudes(lead, n).await.unwrap());
         assert!(store.order_amplitudes(lead, 99).await.unwrap().is_none());
+        store.close().await;
+
+        // A trial whose stored amplitudes its recomputation does not give
+        // (another build's, say) is not shown: its plot data dropped, one
+        // amplitude changed.
+        let m = missing[0];
+        let mut wrong = OrderAmplitudes::of(&served.orders.clone().unwrap());
+        wrong.te[0].amplitude = wrong.te[0].amplitude.map(|a| a * 1.01);
+        let pool = sqlx::SqlitePool::connect(&url).await.unwrap();
+        sqlx::query("DELETE FROM artifacts WHERE trial_id = (SELECT id FROM trials WHERE study_id = $1 AND number = $2)")
+            .bind(lead)
+            .bind(m)
+            .execute(&pool)
+            .await
+            .unwrap();
+        sqlx::query("UPDATE trials SET order_amplitudes = $1 WHERE study_id = $2 AND number = $3")
+            .bind(wrong.encode())
+            .bind(lead)
+            .bind(m)
+            .execute(&pool)
+            .await
+            .unwrap();
+        pool.close().await;
     });
+    let (mut server, addr, _) = spawn_serve(&["--db", &url, "--no-local-workers"], None);
+    let (code, _, body) = request(
+        &addr,
+        "GET",
+        &format!("/v1/studies/{lead}/trials/{}", missing[0]),
+        None,
+        &[],
+    );
+    let _ = server.kill();
+    let _ = server.wait();
+    assert_eq!(code, 500, "{body}");
+    let v: Value = serde_json::from_str(&body).unwrap();
+    assert_eq!(v["error"], "not_reproduced");
+    let detail = v["detail"].as_str().unwrap_or_default();
+    assert!(
+        detail.contains("differs from its stored order amplitudes (te shaft k=1"),
+        "{body}"
+    );
 }
 
 #[test]

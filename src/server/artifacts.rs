@@ -2,7 +2,7 @@
 //! the plot data of its leading trials ([`crate::study::ranking`]); any
 //! other completed trial is run again from its spec and stored parameters
 //! (a trial is a pure function of both) when someone opens it, checked
-//! against its stored metrics, and kept from then on.
+//! against its stored metrics and order amplitudes, and kept from then on.
 
 use super::{ApiError, AppState};
 use crate::server::error::ApiResult;
@@ -78,13 +78,20 @@ pub async fn trial_artifacts(
         }
     };
     if let Some(why) = disagreement(&stored, &metrics) {
-        return Err(ApiError::internal(
-            "trial recomputation",
-            format!(
-                "study {id} trial {number} recomputed differs from its stored result ({why}): \
+        return Err(ApiError::not_reproduced(format!(
+            "study {id} trial {number} recomputed differs from its stored result ({why}): \
                  this build or machine does not reproduce it, so its plot data is not shown"
-            ),
-        ));
+        )));
+    }
+    // And the order amplitudes stored with the result, to f32.
+    let amplitudes = state.store.order_amplitudes(id, number).await?;
+    if let (Some(stored), Some(orders)) = (amplitudes, artifacts.orders.as_ref()) {
+        if let Err(why) = stored.check(orders) {
+            return Err(ApiError::not_reproduced(format!(
+                    "study {id} trial {number} recomputed differs from its stored order amplitudes ({why}): \
+                     this build or machine does not reproduce it, so its plot data is not shown"
+            )));
+        }
     }
     state.store.put_artifacts(id, number, &artifacts).await?;
     Ok(Some((artifacts, ArtifactsSource::Recomputed)))

@@ -12,7 +12,7 @@
 //! | 413 | `too_large` |
 //! | 415 | `unsupported_media_type` |
 //! | 422 | `invalid` (names the field), `infeasible`, `diverged`, `budget_exceeded` |
-//! | 500 | `internal` |
+//! | 500 | `internal`, `not_reproduced` (a trial's recomputation does not give its stored result: says where) |
 //! | 503 | `busy` (no compute slot freed within the request's budget) |
 
 use crate::drive::SimError;
@@ -30,7 +30,7 @@ use serde::Serialize;
 pub struct ErrorBody {
     /// A stable code: invalid, infeasible, diverged, budget_exceeded,
     /// bad_json, too_large, unsupported_media_type, not_found, conflict,
-    /// unauthorized, method_not_allowed, busy, internal.
+    /// unauthorized, method_not_allowed, busy, internal, not_reproduced.
     pub error: String,
     /// What is wrong, for people (for `invalid`: the field, a colon, why).
     pub detail: String,
@@ -66,6 +66,13 @@ impl ApiError {
     }
     pub fn busy(detail: impl Into<String>) -> Self {
         Self::new(StatusCode::SERVICE_UNAVAILABLE, "busy", detail)
+    }
+    /// A trial recomputed on this build or machine does not give the
+    /// result it stored: what differs, for people (and the log).
+    pub fn not_reproduced(detail: impl Into<String>) -> Self {
+        let detail = detail.into();
+        tracing::error!("trial recomputation: {detail}");
+        Self::new(StatusCode::INTERNAL_SERVER_ERROR, "not_reproduced", detail)
     }
     /// The one path for what went wrong inside: logged with its cause,
     /// answered without it.
