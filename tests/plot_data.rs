@@ -181,11 +181,10 @@ fn leading_trials_keep_plot_data_and_the_rest_recompute_to_the_byte() {
             assert!(!orders.te.is_empty() && !orders.accel.is_empty());
             stored.check(&orders).unwrap();
             assert_eq!(stored, OrderAmplitudes::of(&orders));
-            assert!(
-                stored.encode().len() < 600,
-                "{} bytes",
-                stored.encode().len()
-            );
+            // The layout: a version byte, a 2-byte count per signal, 7 bytes
+            // an order.
+            let lines = orders.te.len() + orders.accel.len() + orders.speed.len();
+            assert_eq!(stored.encode().len(), 1 + 3 * 2 + 7 * lines);
         }
         let api: OrderAmplitudes =
             serde_json::from_value(first["order_amplitudes"].clone()).unwrap();
@@ -356,32 +355,37 @@ fn dechunk(body: &str) -> String {
     out
 }
 
-/// A study past the point-by-point limit is drawn as densities: the page
-/// stays small, says how many trials each plot holds, and draws the front.
-#[test]
-fn a_large_study_page_draws_densities_of_every_trial() {
-    let dir = TempDir::new("plot-data-large");
-    let url = dir.sqlite("large.db");
-    let rt = runtime();
-    let n = 6000;
-    let id = rt.block_on(async {
+/// The dashboard page of a synthetic study of `n` trials of which the
+/// first `done` are written, as `feedopt serve` sends it (dechunked).
+fn synthetic_study_page(tag: &str, n: usize, done: usize) -> String {
+    let dir = TempDir::new(tag);
+    let url = dir.sqlite("study.db");
+    let id = runtime().block_on(async {
         let store = Store::open(&url).await.unwrap();
-        common::synthetic::study(&store, n).await.0
+        common::synthetic::study_done(&store, n, done).await.0
     });
-    let failed = (0..n).filter(|k| k % 97 == 5).count();
     let (mut server, addr, _) = spawn_serve(&["--db", &url, "--no-local-workers"], None);
     let (code, head, page) = request(&addr, "GET", &format!("/studies/{id}"), None, &[]);
     let _ = server.kill();
     let _ = server.wait();
     assert_eq!(code, 200);
-    let page = if head
+    if head
         .to_ascii_lowercase()
         .contains("transfer-encoding: chunked")
     {
         dechunk(&page)
     } else {
         page
-    };
+    }
+}
+
+/// A study past the point-by-point limit is drawn as densities: the page
+/// stays small, says how many trials each plot holds, and draws the front.
+#[test]
+fn a_large_study_page_draws_densities_of_every_trial() {
+    let n = 6000;
+    let page = synthetic_study_page("plot-data-large", n, n);
+    let failed = (0..n).filter(|k| k % 97 == 5).count();
     assert!(page.len() < 1_000_000, "{} bytes", page.len());
     // Every finished trial is counted into the history and the pair plot.
     let binned = format!("({} trials, binned)", n - failed);
@@ -404,27 +408,8 @@ fn a_large_study_page_draws_densities_of_every_trial() {
 #[test]
 fn a_study_past_the_density_limit_counts_a_sample_and_says_so() {
     use feedopt::server::dashboard::large::DENSITY_TRIALS;
-    let dir = TempDir::new("plot-data-sampled");
-    let url = dir.sqlite("sampled.db");
-    let rt = runtime();
     let n = 2 * DENSITY_TRIALS as usize + 500;
-    let id = rt.block_on(async {
-        let store = Store::open(&url).await.unwrap();
-        common::synthetic::study(&store, n).await.0
-    });
-    let (mut server, addr, _) = spawn_serve(&["--db", &url, "--no-local-workers"], None);
-    let (code, head, page) = request(&addr, "GET", &format!("/studies/{id}"), None, &[]);
-    let _ = server.kill();
-    let _ = server.wait();
-    assert_eq!(code, 200);
-    let page = if head
-        .to_ascii_lowercase()
-        .contains("transfer-encoding: chunked")
-    {
-        dechunk(&page)
-    } else {
-        page
-    };
+    let page = synthetic_study_page("plot-data-sampled", n, n);
     assert!(page.len() < 1_000_000, "{} bytes", page.len());
     // Every 3rd trial (the least stride that keeps the count at or below
     // DENSITY_TRIALS), less the failed ones among them.
@@ -447,27 +432,8 @@ fn a_study_past_the_density_limit_counts_a_sample_and_says_so() {
 /// trials created), and the plots span the numbers that have finished.
 #[test]
 fn a_running_study_counts_its_finished_trials_not_its_created_ones() {
-    let dir = TempDir::new("plot-data-running");
-    let url = dir.sqlite("running.db");
-    let rt = runtime();
     let (n, done) = (60_000, 6_000);
-    let id = rt.block_on(async {
-        let store = Store::open(&url).await.unwrap();
-        common::synthetic::study_done(&store, n, done).await.0
-    });
-    let (mut server, addr, _) = spawn_serve(&["--db", &url, "--no-local-workers"], None);
-    let (code, head, page) = request(&addr, "GET", &format!("/studies/{id}"), None, &[]);
-    let _ = server.kill();
-    let _ = server.wait();
-    assert_eq!(code, 200);
-    let page = if head
-        .to_ascii_lowercase()
-        .contains("transfer-encoding: chunked")
-    {
-        dechunk(&page)
-    } else {
-        page
-    };
+    let page = synthetic_study_page("plot-data-running", n, done);
     let counted = (0..done).filter(|k| k % 97 != 5).count();
     let binned = format!("({counted} trials, binned)");
     assert!(

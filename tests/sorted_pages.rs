@@ -37,6 +37,24 @@ fn reference(trials: &[TrialRow], metric: &str, desc: bool) -> Vec<i64> {
     valued.into_iter().map(|(_, n)| n).chain(rest).collect()
 }
 
+/// Run `statements` on the database at `url` (SQLite or PostgreSQL) past
+/// the store: to make it look like an older release's.
+async fn execute(url: &str, statements: &[&str]) {
+    if url.starts_with("sqlite") {
+        let pool = sqlx::SqlitePool::connect(url).await.unwrap();
+        for sql in statements {
+            sqlx::query(sql).execute(&pool).await.unwrap();
+        }
+        pool.close().await;
+    } else {
+        let pool = sqlx::PgPool::connect(url).await.unwrap();
+        for sql in statements {
+            sqlx::query(sql).execute(&pool).await.unwrap();
+        }
+        pool.close().await;
+    }
+}
+
 #[test]
 fn pages_sorted_by_objectives_and_other_metrics_match_a_sort_of_every_trial() {
     let dir = TempDir::new("sorted-pages");
@@ -80,19 +98,7 @@ fn pages_sorted_by_objectives_and_other_metrics_match_a_sort_of_every_trial() {
                 "ALTER TABLE trials DROP COLUMN objective_1",
                 "DELETE FROM _sqlx_migrations WHERE version = 20261217000008",
             ];
-            if url.starts_with("sqlite") {
-                let pool = sqlx::SqlitePool::connect(&url).await.unwrap();
-                for sql in undo {
-                    sqlx::query(sql).execute(&pool).await.unwrap();
-                }
-                pool.close().await;
-            } else {
-                let pool = sqlx::PgPool::connect(&url).await.unwrap();
-                for sql in undo {
-                    sqlx::query(sql).execute(&pool).await.unwrap();
-                }
-                pool.close().await;
-            }
+            execute(&url, &undo).await;
             let store = Store::open(&url).await.unwrap();
             for (metric, desc) in [("te_rms_um", false), ("cost", true)] {
                 let want = reference(&trials, metric, desc);
@@ -131,8 +137,12 @@ fn the_best_line_and_the_density_points_are_those_of_every_trial() {
                     }
                 }
             }
-            assert!(want.len() >= 3, "{url}: {} steps", want.len());
-            let got = store.best_line(id, &spec).await.unwrap();
+            // The line improves at least once, and ends at the study's best
+            // (no constraints: the least TE RMS, the first of its ties).
+            let ranking = store.ranking(id, &spec).await.unwrap().unwrap();
+            assert!(want.len() >= 2, "{url}: {} steps", want.len());
+            assert_eq!(want.last().map(|s| s.0), ranking.best(), "{url}");
+            let got = ranking.best_line(&spec);
             assert_eq!(got.as_ref(), Some(&want), "{url}");
             // What an older study's dashboard reads from its trials instead.
             let streamed = feedopt::server::dashboard::large::line_from_trials(&store, id, &spec)
@@ -164,18 +174,10 @@ fn the_best_line_and_the_density_points_are_those_of_every_trial() {
             );
             store.close().await;
 
-            let old = "UPDATE studies SET best_line = 0";
-            if url.starts_with("sqlite") {
-                let pool = sqlx::SqlitePool::connect(&url).await.unwrap();
-                sqlx::query(old).execute(&pool).await.unwrap();
-                pool.close().await;
-            } else {
-                let pool = sqlx::PgPool::connect(&url).await.unwrap();
-                sqlx::query(old).execute(&pool).await.unwrap();
-                pool.close().await;
-            }
+            execute(&url, &["UPDATE studies SET best_line = 0"]).await;
             let store = Store::open(&url).await.unwrap();
-            assert_eq!(store.best_line(id, &spec).await.unwrap(), None, "{url}");
+            let ranking = store.ranking(id, &spec).await.unwrap().unwrap();
+            assert_eq!(ranking.best_line(&spec), None, "{url}");
             store.close().await;
         });
     }

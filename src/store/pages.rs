@@ -22,9 +22,71 @@ pub struct TrialPoint {
     pub objectives: [Option<f64>; 2],
 }
 
-/// Trial numbers per query of [`Store::trial_points`] on SQLite (1001
+/// Trial numbers per query of a read by number on SQLite (1001
 /// parameters: inside the 32 766 of the SQLite that sqlx builds in).
-const POINTS_CHUNK: usize = 1000;
+const NUMBERS_CHUNK: usize = 1000;
+
+/// The `$columns` of study `$id`'s trials numbered `$numbers` (those that
+/// do not exist are left out; each once), in number order, each
+/// row made by the macro `$make` (a `Result`). On SQLite in IN lists; on
+/// PostgreSQL one lateral lookup of the (study_id, number) index a number:
+/// a long IN list, or a plain join, leaves the plan to the table's
+/// statistics, which after a bulk write (before autovacuum analyses it)
+/// chose a scan of the whole study (155 ms a list of 1000 at 100 000
+/// trials; 134 ms for all 20 000 numbers as lookups).
+macro_rules! numbered_rows {
+    ($store:expr, $id:expr, $numbers:expr, $columns:expr, $make:ident) => {{
+        let mut numbers: Vec<i64> = $numbers.to_vec();
+        numbers.sort_unstable();
+        numbers.dedup();
+        let mut out = Vec::with_capacity(numbers.len());
+        match &$store.backend {
+            Backend::Sqlite(pool) => {
+                for chunk in numbers.chunks(NUMBERS_CHUNK) {
+                    let marks: Vec<String> =
+                        (0..chunk.len()).map(|i| format!("${}", i + 2)).collect();
+                    let sql = format!(
+                        "SELECT {} FROM trials WHERE study_id = $1 AND number IN ({}) ORDER BY number",
+                        $columns,
+                        marks.join(", ")
+                    );
+                    let mut q = sqlx::query(&sql).bind($id);
+                    for n in chunk {
+                        q = q.bind(*n);
+                    }
+                    for r in q.fetch_all(pool).await? {
+                        out.push($make!(&r)?);
+                    }
+                }
+            }
+            Backend::Postgres(pool) => {
+                let sql = format!(
+                    "SELECT t.* FROM UNNEST(CAST($2 AS BIGINT[])) AS s(number)
+                     CROSS JOIN LATERAL (SELECT {} FROM trials WHERE study_id = $1 AND number = s.number LIMIT 1) AS t
+                     ORDER BY t.number",
+                    $columns
+                );
+                for r in sqlx::query(&sql).bind($id).bind(&numbers).fetch_all(pool).await? {
+                    out.push($make!(&r)?);
+                }
+            }
+        }
+        out
+    }};
+}
+
+/// A [`TrialPoint`] from `SELECT number, params, objective_0, objective_1`.
+macro_rules! point_row {
+    ($r:expr) => {{
+        let r = $r;
+        let params: String = r.try_get(1)?;
+        Ok::<_, StoreError>(TrialPoint {
+            number: r.try_get(0)?,
+            params: stored_params(&params)?,
+            objectives: [r.try_get(2)?, r.try_get(3)?],
+        })
+    }};
+}
 
 impl Store {
     /// A metric's value as a number, from the stored JSON text: the SQL
@@ -182,60 +244,29 @@ impl Store {
         id: i64,
         numbers: &[i64],
     ) -> Result<Vec<TrialPoint>, StoreError> {
-        macro_rules! point {
-            ($r:expr) => {{
-                let r = $r;
-                let params: String = r.try_get(1)?;
-                TrialPoint {
-                    number: r.try_get(0)?,
-                    params: stored_params(&params)?,
-                    objectives: [r.try_get(2)?, r.try_get(3)?],
-                }
-            }};
-        }
-        let mut out = Vec::with_capacity(numbers.len());
-        match &self.backend {
-            Backend::Sqlite(pool) => {
-                for chunk in numbers.chunks(POINTS_CHUNK) {
-                    let marks: Vec<String> =
-                        (0..chunk.len()).map(|i| format!("${}", i + 2)).collect();
-                    let sql = format!(
-                        "SELECT number, params, objective_0, objective_1 FROM trials WHERE study_id = $1 AND number IN ({})",
-                        marks.join(", ")
-                    );
-                    let mut q = sqlx::query(&sql).bind(id);
-                    for n in chunk {
-                        q = q.bind(*n);
-                    }
-                    for r in q.fetch_all(pool).await? {
-                        out.push(point!(&r));
-                    }
-                }
-            }
-            // One lookup of the (study_id, number) index per number, as
-            // a lateral join: a long IN list, or a plain join, leaves the
-            // plan to the table's statistics, which after a bulk write
-            // (before autovacuum analyses it) chose a scan of the whole
-            // study (155 ms a list of 1000 at 100 000 trials; 134 ms for
-            // all 20 000 numbers as lookups).
-            Backend::Postgres(pool) => {
-                let rows = sqlx::query(
-                    "SELECT t.number, t.params, t.objective_0, t.objective_1
-                     FROM UNNEST(CAST($2 AS BIGINT[])) AS s(number)
-                     CROSS JOIN LATERAL (SELECT number, params, objective_0, objective_1 FROM trials
-                                         WHERE study_id = $1 AND number = s.number LIMIT 1) AS t",
-                )
-                .bind(id)
-                .bind(numbers)
-                .fetch_all(pool)
-                .await?;
-                for r in &rows {
-                    out.push(point!(r));
-                }
-            }
-        }
-        out.sort_by_key(|p| p.number);
-        Ok(out)
+        Ok(numbered_rows!(
+            self,
+            id,
+            numbers,
+            "number, params, objective_0, objective_1",
+            point_row
+        ))
+    }
+
+    /// The trials of study `id` with these numbers, by number (those that
+    /// do not exist are left out).
+    pub async fn trials_numbered(
+        &self,
+        id: i64,
+        numbers: &[i64],
+    ) -> Result<Vec<TrialRow>, StoreError> {
+        Ok(numbered_rows!(
+            self,
+            id,
+            numbers,
+            "number, state, params, metrics, error, wall_ms",
+            trial_row
+        ))
     }
 
     /// Trial `number`'s stored order amplitudes: `None` when it has none

@@ -92,10 +92,7 @@ macro_rules! open_ranking {
                 .iter()
                 .map(|r| $crate::store::ranks::member_row!(r))
                 .collect::<Result<Vec<_>, StoreError>>()?;
-            let mut ranking = $crate::study::ranking::Ranking::new(spec, members);
-            if best_line != 1 {
-                ranking = ranking.without_steps();
-            }
+            let ranking = $crate::study::ranking::Ranking::stored(spec, members, best_line == 1);
             Some($crate::store::ranks::Open {
                 spec: spec.clone(),
                 ranking,
@@ -144,18 +141,20 @@ pub(super) use write_ranking;
 
 impl Store {
     /// Study `id`'s ranking, if it is ranked (created by a release that
-    /// ranks as it writes; older studies are ranked from their trials).
+    /// ranks as it writes; older studies are ranked from their trials),
+    /// with the best-so-far line's steps if the study keeps them.
     pub async fn ranking(&self, id: i64, spec: &StudySpec) -> Result<Option<Ranking>, StoreError> {
         with_pool!(self, pool => {
-            let ranked: Option<i64> = sqlx::query("SELECT ranked FROM studies WHERE id = $1")
-                .bind(id)
-                .fetch_optional(pool)
-                .await?
-                .map(|r| r.try_get(0))
-                .transpose()?;
-            match ranked {
+            let flags: Option<(i64, i64)> =
+                sqlx::query("SELECT ranked, best_line FROM studies WHERE id = $1")
+                    .bind(id)
+                    .fetch_optional(pool)
+                    .await?
+                    .map(|r| Ok::<_, sqlx::Error>((r.try_get(0)?, r.try_get(1)?)))
+                    .transpose()?;
+            match flags {
                 None => Err(StoreError::NotFound { what: "study", id }),
-                Some(1) => {
+                Some((1, best_line)) => {
                     let rows = sqlx::query(&format!(
                         "SELECT {MEMBER_COLUMNS} FROM study_ranks WHERE study_id = $1"
                     ))
@@ -166,37 +165,11 @@ impl Store {
                         .iter()
                         .map(|r| member_row!(r))
                         .collect::<Result<Vec<_>, StoreError>>()?;
-                    Ok(Some(Ranking::new(spec, members)))
+                    Ok(Some(Ranking::stored(spec, members, best_line == 1)))
                 }
                 Some(_) => Ok(None),
             }
         })
-    }
-}
-
-impl Store {
-    /// The steps of study `id`'s best-so-far line
-    /// ([`Ranking::best_line`]), read from its ranking: `None` when the
-    /// study was created before rankings held them (its line is drawn
-    /// from its trials).
-    pub async fn best_line(
-        &self,
-        id: i64,
-        spec: &StudySpec,
-    ) -> Result<Option<Vec<(i64, f64)>>, StoreError> {
-        let kept: Option<i64> = with_pool!(self, pool => {
-            sqlx::query("SELECT best_line FROM studies WHERE id = $1")
-                .bind(id)
-                .fetch_optional(pool)
-                .await?
-                .map(|r| r.try_get(0))
-                .transpose()?
-        });
-        match kept {
-            None => Err(StoreError::NotFound { what: "study", id }),
-            Some(1) => Ok(self.ranking(id, spec).await?.map(|r| r.best_line(spec))),
-            Some(_) => Ok(None),
-        }
     }
 }
 

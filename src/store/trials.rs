@@ -360,57 +360,6 @@ impl Store {
         })
     }
 
-    /// The trials of study `id` with these numbers, by number (those that
-    /// do not exist are left out).
-    pub async fn trials_numbered(
-        &self,
-        id: i64,
-        numbers: &[i64],
-    ) -> Result<Vec<TrialRow>, StoreError> {
-        let mut numbers = numbers.to_vec();
-        numbers.sort_unstable();
-        numbers.dedup();
-        let mut out = Vec::with_capacity(numbers.len());
-        match &self.backend {
-            Backend::Sqlite(pool) => {
-                for chunk in numbers.chunks(super::studies::INSERT_CHUNK) {
-                    let marks: Vec<String> =
-                        (0..chunk.len()).map(|i| format!("${}", i + 2)).collect();
-                    let sql = format!(
-                        "SELECT number, state, params, metrics, error, wall_ms FROM trials WHERE study_id = $1 AND number IN ({}) ORDER BY number",
-                        marks.join(", ")
-                    );
-                    let mut q = sqlx::query(&sql).bind(id);
-                    for n in chunk {
-                        q = q.bind(*n);
-                    }
-                    for r in q.fetch_all(pool).await? {
-                        out.push(trial_row!(&r)?);
-                    }
-                }
-            }
-            // One lookup of the (study_id, number) index per number (see
-            // Store::trial_points: a long IN list leaves the plan to the
-            // statistics).
-            Backend::Postgres(pool) => {
-                let rows = sqlx::query(
-                    "SELECT t.number, t.state, t.params, t.metrics, t.error, t.wall_ms
-                     FROM UNNEST(CAST($2 AS BIGINT[])) AS s(number)
-                     CROSS JOIN LATERAL (SELECT * FROM trials WHERE study_id = $1 AND number = s.number LIMIT 1) AS t
-                     ORDER BY t.number",
-                )
-                .bind(id)
-                .bind(&numbers)
-                .fetch_all(pool)
-                .await?;
-                for r in &rows {
-                    out.push(trial_row!(r)?);
-                }
-            }
-        }
-        Ok(out)
-    }
-
     /// Claims per trial number (for audits: a trial run once has 1).
     pub async fn attempts(&self, id: i64) -> Result<Vec<TrialAttempts>, StoreError> {
         with_pool!(self, pool => {

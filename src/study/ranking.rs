@@ -86,23 +86,23 @@ pub const MAX_OBJECTIVES: usize = 63;
 pub const STEP: u64 = 1 << 63;
 
 impl Ranking {
-    /// The ranking of a spec's study from its stored members.
+    /// The ranking of a spec's study from its members, keeping the
+    /// best-so-far line's steps.
     pub fn new(spec: &StudySpec, members: Vec<Member>) -> Self {
+        Self::stored(spec, members, true)
+    }
+
+    /// The ranking of a spec's study from its stored members; `steps`
+    /// false for a study whose members were kept before the steps were
+    /// (it keeps none: steps from the trials written since would be wrong,
+    /// counted from a line that misses the earlier trials).
+    pub fn stored(spec: &StudySpec, members: Vec<Member>, steps: bool) -> Self {
         Self {
             top_k: spec.plot_data.top_k.max(1) as usize,
             objectives: spec.objectives.len().min(MAX_OBJECTIVES),
             members,
-            steps: true,
+            steps,
         }
-    }
-
-    /// The same ranking without the best-so-far line's steps: for a study
-    /// whose members were kept before the steps were (its line is read
-    /// from its trials; steps from the trials written since would be
-    /// wrong, counted from a line that misses the earlier trials).
-    pub fn without_steps(mut self) -> Self {
-        self.steps = false;
-        self
     }
 
     pub fn members(&self) -> &[Member] {
@@ -238,8 +238,12 @@ impl Ranking {
     /// The steps of the best-so-far line of the first objective: (trial
     /// number, its value in the metric's own sign) for each completed
     /// feasible trial that beats every completed trial numbered before it,
-    /// in number order. Between steps the line holds the last step's value.
-    pub fn best_line(&self, spec: &StudySpec) -> Vec<(i64, f64)> {
+    /// in number order; between steps the line holds the last step's
+    /// value. `None` for a ranking that keeps no steps.
+    pub fn best_line(&self, spec: &StudySpec) -> Option<Vec<(i64, f64)>> {
+        if !self.steps {
+            return None;
+        }
         let mut flagged: Vec<&Member> = self
             .members
             .iter()
@@ -258,7 +262,7 @@ impl Ranking {
                 steps.push((m.number, sign * best));
             }
         }
-        steps
+        Some(steps)
     }
 
     /// The Pareto front (trial numbers, ascending), as
@@ -369,7 +373,7 @@ mod tests {
             // Only leaders stay: the members are the front, the top k and
             // the best-so-far line's steps.
             let mut leading: Vec<i64> = ranking.front();
-            leading.extend(ranking.best_line(&spec).iter().map(|s| s.0));
+            leading.extend(ranking.best_line(&spec).unwrap().iter().map(|s| s.0));
             for j in 0..spec.objectives.len() {
                 leading.extend(ranking.top(j));
             }
@@ -380,6 +384,20 @@ mod tests {
             assert_eq!(members, leading);
             // Of 400 random trials far fewer than all ever led.
             assert!(kept < 200, "{kept} of 400 entered");
+        }
+    }
+
+    /// What the store does with an offer's change: its rows applied to the
+    /// shared members.
+    fn apply(shared: &mut Ranking, change: Change) {
+        shared
+            .members
+            .retain(|x| !change.removed.contains(&x.number));
+        for u in change.upserts {
+            match shared.members.iter_mut().find(|x| x.number == u.number) {
+                Some(x) => *x = u,
+                None => shared.members.push(u),
+            }
         }
     }
 
@@ -446,22 +464,16 @@ mod tests {
                     view.members.retain(|x| !recent.contains(&x.number));
                 }
                 let (_, change) = view.offer(&spec, number, &m);
-                shared
-                    .members
-                    .retain(|x| !change.removed.contains(&x.number));
-                for u in change.upserts {
-                    match shared.members.iter_mut().find(|x| x.number == u.number) {
-                        Some(x) => *x = u,
-                        None => shared.members.push(u),
-                    }
-                }
+                apply(&mut shared, change);
                 done.push((number, m));
-                let line = shared.best_line(&spec);
+                let line = shared.best_line(&spec).unwrap();
                 assert_eq!(line, line_of(&spec, &done), "after trial {number} ({k}th)");
                 steps_seen = steps_seen.max(line.len());
             }
-            // The line has steps to check, and far fewer than the trials.
-            assert!((3..60).contains(&steps_seen), "{steps_seen} steps");
+            // The line has steps to check, and at most one for each of the
+            // 12 values `draw` gives the first objective (steps improve
+            // strictly).
+            assert!((2..=12).contains(&steps_seen), "{steps_seen} steps");
         }
     }
 
@@ -482,30 +494,30 @@ mod tests {
         assert!(!leads, "a step alone keeps no plot data");
         assert_eq!(change.upserts.len(), 1);
         assert_eq!(change.upserts[0].leads, STEP);
-        assert_eq!(ranking.best_line(&spec), vec![(5, 2.0), (10, 1.0)]);
+        assert_eq!(ranking.best_line(&spec).unwrap(), vec![(5, 2.0), (10, 1.0)]);
         // Trial 7 beats 5: 5 stays the first step, 7 the second; 10 is
         // still better than both.
         assert!(!ranking.offer(&spec, 7, &te(1.5)).0);
         assert_eq!(
-            ranking.best_line(&spec),
+            ranking.best_line(&spec).unwrap(),
             vec![(5, 2.0), (7, 1.5), (10, 1.0)]
         );
         // Trial 6 ties 5: no step (strictly better only).
         ranking.offer(&spec, 6, &te(2.0));
-        assert_eq!(ranking.best_line(&spec).len(), 3);
+        assert_eq!(ranking.best_line(&spec).unwrap().len(), 3);
         // Trial 3 at 1.2 removes 5 and 7 (it beats them, before them).
         ranking.offer(&spec, 3, &te(1.2));
-        assert_eq!(ranking.best_line(&spec), vec![(3, 1.2), (10, 1.0)]);
+        assert_eq!(ranking.best_line(&spec).unwrap(), vec![(3, 1.2), (10, 1.0)]);
         assert!(ranking
             .members()
             .iter()
             .all(|m| m.number != 5 && m.number != 7));
 
-        let mut old = Ranking::new(&spec, Vec::new()).without_steps();
+        let mut old = Ranking::stored(&spec, Vec::new(), false);
         for (n, v) in [(4, 3.0), (2, 2.0), (9, 1.0)] {
             old.offer(&spec, n, &te(v));
         }
-        assert!(old.best_line(&spec).is_empty());
+        assert_eq!(old.best_line(&spec), None);
         assert!(old.members().iter().all(|m| m.leads & STEP == 0));
     }
 
@@ -530,16 +542,7 @@ mod tests {
                 view.members.retain(|m| m.number < number - 2);
             }
             let (_, change) = view.offer(&spec, number, &m);
-            // The store applies the change to the shared rows.
-            shared
-                .members
-                .retain(|x| !change.removed.contains(&x.number));
-            for u in change.upserts {
-                match shared.members.iter_mut().find(|x| x.number == u.number) {
-                    Some(x) => *x = u,
-                    None => shared.members.push(u),
-                }
-            }
+            apply(&mut shared, change);
             all.push((number, m));
             assert_eq!(
                 shared.front(),

@@ -44,6 +44,22 @@ fn ordinal(n: i64) -> String {
     format!("{n}{suffix}")
 }
 
+/// The least s for which every s-th of `finished` trials is at most
+/// `at_most` of them (1 when all are).
+fn stride_for(finished: i64, at_most: usize) -> i64 {
+    (finished.max(0) as u64).div_ceil(at_most as u64).max(1) as i64
+}
+
+/// Every `stride`-th trial number below `end`, at most twice `at_most` of
+/// them: trials are claimed lowest number first, so a running study's
+/// finished trials lie among its first numbers.
+fn every(end: i64, stride: i64, at_most: usize) -> Vec<i64> {
+    (0..end)
+        .step_by(stride as usize)
+        .take(2 * at_most)
+        .collect()
+}
+
 /// The trials a plot counts: "12 000 trials" or "19 998 of 1 000 000
 /// finished trials, every 50th by number".
 fn counted(inside: u64, stride: i64, finished: i64) -> String {
@@ -124,19 +140,16 @@ pub async fn plots(
     };
     let range1 = store.objective_range(id, 1).await?;
     // The grids count every `stride`-th trial by number: all of them up
-    // to DENSITY_TRIALS finished. Trials are claimed lowest number first,
-    // so a running study's finished trials lie among its first numbers:
-    // at most twice DENSITY_TRIALS numbers are read.
+    // to DENSITY_TRIALS finished.
     let finished = summary.completed + summary.failed;
-    let stride = (finished.max(0) as u64)
-        .div_ceil(DENSITY_TRIALS as u64)
-        .max(1) as i64;
-    let numbers: Vec<i64> = (0..total)
-        .step_by(stride as usize)
-        .take(2 * DENSITY_TRIALS as usize)
-        .collect();
+    let stride = stride_for(finished, DENSITY_TRIALS as usize);
+    let numbers = every(total, stride, DENSITY_TRIALS as usize);
     let points = store.trial_points(id, &numbers).await?;
-    let steps = match store.best_line(id, spec).await? {
+    let kept = store
+        .ranking(id, spec)
+        .await?
+        .and_then(|r| r.best_line(spec));
+    let steps = match kept {
         Some(steps) => steps,
         None => line_from_trials(store, id, spec).await?,
     };
@@ -180,14 +193,10 @@ pub async fn plots(
     }
     // One trial in `lines` for the parallel coordinates, at most MAX_LINES
     // of the finished.
-    let lines = (finished.max(0) as u64)
-        .div_ceil(parallel::MAX_LINES as u64)
-        .max(1) as i64;
-    let sampled: Vec<i64> = (0..horizon)
-        .step_by(lines as usize)
-        .take(2 * parallel::MAX_LINES)
-        .collect();
-    let mut sample = store.trials_numbered(id, &sampled).await?;
+    let lines = stride_for(finished, parallel::MAX_LINES);
+    let mut sample = store
+        .trials_numbered(id, &every(horizon, lines, parallel::MAX_LINES))
+        .await?;
     sample.retain(|t| matches!(t.state, TrialState::Done | TrialState::Failed));
     // The best feasible so far: a point where it changes, held to the end.
     let mut best_line: Vec<(f64, f64)> = Vec::new();
