@@ -1,13 +1,17 @@
 //! Bench: the cost of the sampled digital servo against the continuous
-//! model, per 10 s paper-coupled run (dead time on) on one core, the two
-//! alternated in one run so that the machine's drift falls on both; and
-//! the position-loop motions. Prints figures.
+//! model, per 10 s paper-coupled run (dead time on) on one core, with the
+//! sampled plant stepped both ways (the forcing form, the default, and the
+//! dense form before it), the three alternated in one run so that the
+//! machine's drift falls on all; and the position-loop motions. Prints
+//! figures.
 //! Run: cargo bench --bench servo
 
 use feedopt::budget::Budget;
 use feedopt::drive::motion::{MotionKind, MotionSpec};
 use feedopt::drive::servo::Control;
-use feedopt::drive::{simulate_coupled, simulate_motion, CoupledScenario, FeedDrive};
+use feedopt::drive::{
+    score_coupled, simulate_coupled, simulate_motion, CoupledScenario, FeedDrive, PlantStep,
+};
 use std::time::Instant;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -23,40 +27,58 @@ fn main() {
         control: Control::Sampled,
         ..continuous.clone()
     };
+    let dense = CoupledScenario {
+        plant_step: PlantStep::Dense,
+        ..sampled.clone()
+    };
     let time = |sc: &CoupledScenario| {
         let t0 = Instant::now();
         let run = simulate_coupled(&model, sc).expect("the paper drive is stable");
-        (t0.elapsed().as_secs_f64() * 1e3, run.steps)
+        (t0.elapsed().as_secs_f64() * 1e3, run)
     };
-    // Warm up both (page faults, caches).
-    time(&continuous);
-    time(&sampled);
-    let (mut c, mut s) = (Vec::new(), Vec::new());
-    let (mut c_steps, mut s_steps) = (0, 0);
-    for _ in 0..15 {
-        let (w, n) = time(&continuous);
-        c.push(w);
-        c_steps = n;
-        let (w, n) = time(&sampled);
-        s.push(w);
-        s_steps = n;
+    let runs = [&continuous, &dense, &sampled];
+    // Warm up each (page faults, caches).
+    for sc in runs {
+        time(sc);
     }
-    let (cm, sm) = (median(c.clone()), median(s.clone()));
+    let mut walls = [Vec::new(), Vec::new(), Vec::new()];
+    let mut steps = [0; 3];
+    let mut te_rms = [0.0; 3];
+    for _ in 0..15 {
+        for (k, sc) in runs.iter().enumerate() {
+            let (w, run) = time(sc);
+            walls[k].push(w);
+            steps[k] = run.steps;
+            te_rms[k] = score_coupled(&model, sc, &run).te_rms_um;
+        }
+    }
     let fastest = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
-    println!("10 s paper-coupled run with dead time, one core, median of 15 (fastest):");
+    let m: Vec<f64> = walls.iter().map(|v| median(v.clone())).collect();
     println!(
-        "  continuous (ETD2 at 100 us, {c_steps} steps):           {cm:.1} ms ({:.1})",
-        fastest(&c)
+        "10 s paper-coupled run with dead time, one core, median of 15 (fastest), alternated:"
     );
     println!(
-        "  sampled (16/8/4 kHz, a step per current period, {s_steps} steps): {sm:.1} ms ({:.1})",
-        fastest(&s)
+        "  continuous (ETD2 at 100 us, {} steps):             {:.1} ms ({:.1}), TE RMS {:.6} um",
+        steps[0],
+        m[0],
+        fastest(&walls[0]),
+        te_rms[0]
     );
+    for (k, name) in [(1, "dense  "), (2, "forcing")] {
+        println!(
+            "  sampled, {name} plant step (16/8/4 kHz, {} steps): {:.1} ms ({:.1}), {:.1} ns a step, TE RMS {:.6} um",
+            steps[k],
+            m[k],
+            fastest(&walls[k]),
+            m[k] * 1e6 / steps[k] as f64,
+            te_rms[k]
+        );
+    }
     println!(
-        "  sampled / continuous: {:.2} (goal <= 1.5), {:.1} / {:.1} ns a step",
-        sm / cm,
-        sm * 1e6 / s_steps as f64,
-        cm * 1e6 / c_steps as f64
+        "  forcing / dense: {:.2} (median), {:.2} (fastest); sampled (forcing) / continuous: {:.2} (goal <= 1.5)",
+        m[2] / m[1],
+        fastest(&walls[2]) / fastest(&walls[1]),
+        m[2] / m[0]
     );
     for kind in [MotionKind::Move, MotionKind::Reversal, MotionKind::Sine] {
         let spec = MotionSpec::of(kind);

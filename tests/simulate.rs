@@ -568,3 +568,61 @@ fn the_shaft_line_at_30_mm_s_comes_from_whole_revolutions_or_not_at_all() {
         );
     }
 }
+
+/// The sampled drive's plant steps against RK4 steps of about 1 us inside
+/// each current-loop period (the same held voltages), with dead time, at
+/// 100 mm/s for the start-up and one whole revolution: the forcing form
+/// (the default) within issue 3's bounds of the reference (TE RMS 0.5 %,
+/// the mesh line 1 %, every acceleration line below 1 kHz that carries 5 %
+/// of the largest 2 %), and within 1e-4 of the dense form of the same
+/// method (they differ in rounding only, which the encoder's quantisation
+/// turns into the odd count of 2^20 a revolution; measured 6e-7 in TE RMS).
+#[test]
+fn the_sampled_plant_steps_match_a_fine_rk4_reference() {
+    use feedopt::drive::servo::Control;
+    use feedopt::drive::PlantStep;
+    let drive = FeedDrive::paper();
+    let model = drive.model().unwrap();
+    let mut sc = CoupledScenario::paper();
+    sc.control = Control::Sampled;
+    sc.motor_speed_rad_s = drive.motor_rad_s(0.1);
+    sc.duration_s = 3.0;
+    sc.dead_time_v = Some(6.2);
+    let score =
+        |sc: &CoupledScenario| score_coupled(&model, sc, &simulate_coupled(&model, sc).unwrap());
+    let forcing = score(&sc);
+    sc.plant_step = PlantStep::Dense;
+    let dense = score(&sc);
+    sc.method = Method::Rk4 { step_s: 1e-6 };
+    let reference = score(&sc);
+    let find = |peaks: &[feedopt::analysis::Peak], hz: f64| {
+        peaks
+            .iter()
+            .find(|p| (p.hz - hz).abs() < 0.2)
+            .map(|p| p.amplitude)
+            .unwrap_or_else(|| panic!("no line at {hz}"))
+    };
+    let mesh = forcing.characteristic.f_mesh_hz;
+    assert!(rel(forcing.te_rms_um, reference.te_rms_um) < 0.005);
+    assert!(rel(forcing.te_rms_um, dense.te_rms_um) < 1e-4);
+    assert!(
+        rel(
+            find(&forcing.te_peaks, mesh),
+            find(&reference.te_peaks, mesh)
+        ) < 0.01
+    );
+    assert!(rel(find(&forcing.te_peaks, mesh), find(&dense.te_peaks, mesh)) < 1e-4);
+    let mut worst: f64 = 0.0;
+    for p in reference
+        .accel_peaks
+        .iter()
+        .filter(|p| p.hz < 1000.0 && p.amplitude > 0.05 * reference.accel_peaks[0].amplitude)
+    {
+        worst = worst.max(rel(find(&forcing.accel_peaks, p.hz), p.amplitude));
+    }
+    assert!(
+        worst < 0.02,
+        "worst acceleration line {:.2} %",
+        worst * 100.0
+    );
+}

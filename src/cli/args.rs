@@ -4,6 +4,7 @@
 use clap::builder::TypedValueParser as _;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use feedopt::drive::servo::{self, Control, Feedback};
+use feedopt::drive::PlantStep;
 use feedopt::gear::Preset;
 use feedopt::range::Range;
 use feedopt::study::scenario;
@@ -347,6 +348,10 @@ pub struct SimulateArgs {
     /// Integration step, 1..=1000 us (ETD2; default 100)
     #[arg(long = "step-us", value_parser = ranged(STEP_US))]
     pub step_us: Option<f64>,
+    /// Under sampled control, how the plant is stepped: forcing (ETD2 in forcing form, the
+    /// default) or dense (the previous form, three dense products a step)
+    #[arg(long = "plant-step", value_parser = plant_step())]
+    pub plant_step: Option<PlantStep>,
     /// Write the recorded time series as CSV
     #[arg(long)]
     pub csv: Option<PathBuf>,
@@ -434,6 +439,13 @@ fn control() -> impl clap::builder::TypedValueParser<Value = Control> {
     clap::builder::PossibleValuesParser::new(Control::NAMES).map(|name| match name.as_str() {
         "sampled" => Control::Sampled,
         _ => Control::Continuous,
+    })
+}
+
+fn plant_step() -> impl clap::builder::TypedValueParser<Value = PlantStep> {
+    clap::builder::PossibleValuesParser::new(PlantStep::NAMES).map(|name| match name.as_str() {
+        "dense" => PlantStep::Dense,
+        _ => PlantStep::Forcing,
     })
 }
 

@@ -100,8 +100,8 @@ impl Etd2 {
 
 /// The states a sampled controller's plant has: all but the three PI
 /// integrals, which the discrete controller keeps itself.
-const PLANT: [usize; PLANT_STATES] = [0, 1, 3, 4, 5, 6, 7, 8, 9, 10];
-const PLANT_STATES: usize = 10;
+pub(crate) const PLANT: [usize; PLANT_STATES] = [0, 1, 3, 4, 5, 6, 7, 8, 9, 10];
+pub(crate) const PLANT_STATES: usize = 10;
 type PlantMat = SMatrix<f64, PLANT_STATES, PLANT_STATES>;
 type PlantVec = nalgebra::SVector<f64, PLANT_STATES>;
 
@@ -187,6 +187,32 @@ impl EtdAb2 {
         self.previous = Some((*x, f));
         next
     }
+}
+
+/// RK4 over one period `h` of a sampled controller, in `substeps` equal
+/// steps with the held voltage `u`: the reference for the plant steps.
+#[inline(never)]
+pub fn rk4_held(
+    model: &DriveModel,
+    x: &State,
+    t: f64,
+    h: f64,
+    substeps: usize,
+    inputs: &Inputs,
+    u: crate::motor::transforms::Dq,
+) -> State {
+    let f = |x: &State, t: f64| model.derivative(x, t, inputs, Physics::Held(u));
+    let dt = h / substeps as f64;
+    let mut x = *x;
+    for k in 0..substeps {
+        let t = t + k as f64 * dt;
+        let k1 = f(&x, t);
+        let k2 = f(&(x + k1 * (0.5 * dt)), t + 0.5 * dt);
+        let k3 = f(&(x + k2 * (0.5 * dt)), t + 0.5 * dt);
+        let k4 = f(&(x + k3 * dt), t + dt);
+        x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0);
+    }
+    x
 }
 
 /// One classical RK4 step of the full model.

@@ -4,6 +4,7 @@
 //! scores over whole pinion revolutions with order analysis ([`score`]).
 
 pub mod frf;
+pub mod held;
 pub mod integrate;
 pub mod model;
 pub mod motion;
@@ -23,5 +24,5 @@ pub use score::{
 };
 pub use simulate::{
     simulate_coupled, simulate_coupled_within, simulate_motion, CoupledRun, CoupledScenario,
-    Method, MotionRun, Record, SimError, MOTOR_SPEED_MAX_RAD_S,
+    Method, MotionRun, PlantStep, Record, SimError, MOTOR_SPEED_MAX_RAD_S,
 };

@@ -191,7 +191,7 @@ impl Inputs {
     }
 
     #[inline]
-    fn load_force(&self, t: f64) -> f64 {
+    pub(crate) fn load_force(&self, t: f64) -> f64 {
         let mut f = 0.0;
         for &(t0, force) in &self.load_steps {
             if t >= t0 {

@@ -281,7 +281,8 @@ impl PositionLoop {
 /// An encoder reading: the angle floored to whole counts, rad.
 #[inline]
 pub fn quantise(value: f64, quantum: f64) -> f64 {
-    (value / quantum).floor() * quantum
+    // Not f64::floor: a libm call on x86-64's baseline (the same numbers).
+    crate::numeric::floor(value / quantum) * quantum
 }
 
 /// A discrete PI by backward Euler with conditional-integration
@@ -393,6 +394,10 @@ pub struct Digital {
     pub position: Option<PositionLoop>,
     speed_every: usize,
     position_every: usize,
+    /// Samples until the speed and the position loop run next (counted
+    /// down: `n % every` was an integer division a sample).
+    speed_due_in: usize,
+    position_due_in: usize,
     speed_pi: DiscretePi,
     current_d: DiscretePi,
     current_q: DiscretePi,
@@ -436,6 +441,8 @@ impl Digital {
         Ok(Self {
             speed_every: ns,
             position_every: np,
+            speed_due_in: 0,
+            position_due_in: 0,
             speed_pi: DiscretePi::new(plant.speed, ns as f64 * tc),
             current_d: DiscretePi::new(plant.current, tc),
             current_q: DiscretePi::new(plant.current, tc),
@@ -470,8 +477,21 @@ impl Digital {
     /// voltage to hold over [t_n, t_(n+1)) (the one computed a sample ago).
     #[inline]
     pub fn sample(&mut self, n: usize, m: &Measured, c: &Command) -> Dq {
+        debug_assert_eq!(n, self.samples, "samples are taken in turn from 0");
         let encoder = quantise(m.motor_angle_rad, self.quantum_rad);
-        if n % self.position_every == 0 {
+        let position_due = self.position_due_in == 0;
+        self.position_due_in = if position_due {
+            self.position_every
+        } else {
+            self.position_due_in
+        } - 1;
+        let speed_due = self.speed_due_in == 0;
+        self.speed_due_in = if speed_due {
+            self.speed_every
+        } else {
+            self.speed_due_in
+        } - 1;
+        if position_due {
             match &self.position {
                 Some(p) => {
                     let x_ref = c.angle_rad / self.rad_per_m;
@@ -498,7 +518,7 @@ impl Digital {
                 }
             }
         }
-        if n % self.speed_every == 0 {
+        if speed_due {
             let t_s = self.speed_pi.period_s;
             let raw = match self.encoder_prev {
                 Some(prev) => (encoder - prev) / t_s,

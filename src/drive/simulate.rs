@@ -11,14 +11,15 @@
 //! Deterministic: one thread per run, a fixed step, no data-dependent
 //! branching on timing; the same inputs give bit-identical outputs.
 
-use super::integrate::{rk4, Etd2, Etd2Plant, EtdAb2};
+use super::held::Etd2Held;
+use super::integrate::{rk4, rk4_held, Etd2, Etd2Plant, EtdAb2};
 use super::model::{ix, Inputs, Profile, SpeedProfile, State};
 use super::motion::{following_scores, FollowingScores, Motion, MotionSpec};
 use super::params::DriveModel;
 use super::servo::{Command, Control, Digital, Measured, Plant};
 use crate::budget::Budget;
 use crate::motor::{DeadTime, RPM_PER_RAD_S};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// How to integrate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -39,6 +40,31 @@ impl Method {
     pub fn step_s(&self) -> f64 {
         match *self {
             Method::Etd2 { step_s } | Method::EtdAb2 { step_s } | Method::Rk4 { step_s } => step_s,
+        }
+    }
+}
+
+/// How the plant is stepped under sampled control: ETD2 at one
+/// current-loop period either way, with the controller's held voltage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PlantStep {
+    /// In forcing form ([`Etd2Held`]): one 10 x 16 and one 10 x 6 product
+    /// a step, the sines turned from the last evaluation's. The default.
+    #[default]
+    Forcing,
+    /// With three dense 10 x 10 products and every sine afresh
+    /// ([`Etd2Plant`]): how work stored before `forcing` ran, and reruns.
+    Dense,
+}
+
+impl PlantStep {
+    pub const NAMES: [&'static str; 2] = ["forcing", "dense"];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlantStep::Forcing => "forcing",
+            PlantStep::Dense => "dense",
         }
     }
 }
@@ -159,6 +185,10 @@ pub struct CoupledScenario {
     /// Close the position loop on the speed command's own position
     /// (implied by a motion).
     pub position_loop: bool,
+    /// Under sampled control, how the plant is stepped (with
+    /// `Method::Rk4`, RK4 steps of at most its step inside each period
+    /// instead: the reference).
+    pub plant_step: PlantStep,
 }
 
 impl CoupledScenario {
@@ -178,6 +208,7 @@ impl CoupledScenario {
             control: Control::Continuous,
             motion: None,
             position_loop: false,
+            plant_step: PlantStep::Forcing,
         }
     }
 
@@ -203,6 +234,11 @@ impl CoupledScenario {
         let h = self.method.step_s();
         if !(h.is_finite() && h > 0.0 && h <= 1e-3) {
             return bad("the step must be in (0, 1 ms]");
+        }
+        if self.control == Control::Sampled && matches!(self.method, Method::EtdAb2 { .. }) {
+            return bad(
+                "under sampled control the plant is stepped by ETD2, or RK4 as the reference",
+            );
         }
         if !(self.record_hz.is_finite() && self.record_hz > 0.0) {
             return bad("record_hz must be positive");
@@ -403,7 +439,18 @@ fn simulate_sampled(
     .map_err(SimError::Invalid)?;
     let inputs = scenario.inputs(model);
     let h = digital.period_s();
-    let etd = Etd2Plant::new(model, h);
+    enum Stepper {
+        Forcing(Box<Etd2Held>),
+        Dense(Box<Etd2Plant>),
+        Rk4 { substeps: usize },
+    }
+    let mut stepper = match (scenario.method, scenario.plant_step) {
+        (Method::Rk4 { step_s }, _) => Stepper::Rk4 {
+            substeps: (h / step_s - 1e-9).ceil().max(1.0) as usize,
+        },
+        (_, PlantStep::Forcing) => Stepper::Forcing(Box::new(Etd2Held::new(model, h))),
+        (_, PlantStep::Dense) => Stepper::Dense(Box::new(Etd2Plant::new(model, h))),
+    };
     let r_over_i = model.pitch_radius_m * model.k.inv_ratio;
     run_steps(model, scenario, &inputs, h, budget, |n, t, x| {
         let (omega_ref, theta_ref, alpha_ref) = inputs.speed.at3(t);
@@ -425,7 +472,11 @@ fn simulate_sampled(
                 accel_rad_s2: alpha_ref,
             },
         );
-        etd.step(model, x, t, &inputs, u)
+        match &mut stepper {
+            Stepper::Forcing(e) => e.step(model, x, t, &inputs, u, (omega_ref, theta_ref)),
+            Stepper::Dense(e) => e.step(model, x, t, &inputs, u),
+            Stepper::Rk4 { substeps } => rk4_held(model, x, t, h, *substeps, &inputs, u),
+        }
     })
 }
 

@@ -12,6 +12,7 @@
 
 use super::accuracy::{design_tolerances, AccuracyError};
 use super::GearDesign;
+use crate::numeric::Turning;
 use serde::{Deserialize, Serialize};
 
 /// Amplitudes (peak-to-peak values F_p and f') and phases of the meshing error.
@@ -81,9 +82,39 @@ impl MeshingError {
     /// e and de/dtheta together (one pair of sin_cos calls).
     #[inline(always)]
     pub fn error_and_slope(&self, pinion_angle_rad: f64) -> (f64, f64) {
+        let (shaft, mesh) = self.angles(pinion_angle_rad);
+        self.of_sin_cos(
+            crate::numeric::sin_cos(shaft),
+            crate::numeric::sin_cos(mesh),
+        )
+    }
+
+    /// [`Self::error_and_slope`] with the two angles' sines turned from
+    /// the last call's ([`Turning`]: the pinion moves little between
+    /// evaluations), `turns` one per angle: shaft, mesh.
+    #[inline(always)]
+    pub fn error_and_slope_turned(
+        &self,
+        pinion_angle_rad: f64,
+        turns: &mut [Turning; 2],
+    ) -> (f64, f64) {
+        let (shaft, mesh) = self.angles(pinion_angle_rad);
+        self.of_sin_cos(turns[0].sin_cos(shaft), turns[1].sin_cos(mesh))
+    }
+
+    /// The shaft-order and the mesh-order term's angles, rad.
+    #[inline(always)]
+    fn angles(&self, pinion_angle_rad: f64) -> (f64, f64) {
+        (
+            pinion_angle_rad + self.phase_shaft_rad,
+            self.teeth as f64 * pinion_angle_rad + self.phase_mesh_rad,
+        )
+    }
+
+    /// e and de/dtheta from the sines and cosines of the two angles.
+    #[inline(always)]
+    fn of_sin_cos(&self, (sa, ca): (f64, f64), (sn, cn): (f64, f64)) -> (f64, f64) {
         let z = self.teeth as f64;
-        let (sa, ca) = crate::numeric::sin_cos(pinion_angle_rad + self.phase_shaft_rad);
-        let (sn, cn) = crate::numeric::sin_cos(z * pinion_angle_rad + self.phase_mesh_rad);
         (
             0.5 * (self.fp_m * sa + self.fi_prime_m * sn),
             0.5 * (self.fp_m * ca + self.fi_prime_m * z * cn),

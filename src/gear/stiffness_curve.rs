@@ -4,6 +4,8 @@
 //! by linear interpolation between sample centres, twice a model
 //! evaluation.
 
+use crate::numeric::floor;
+
 /// Mesh stiffness over one mesh period. Sample m is the mean over phases
 /// [m/M, (m+1)/M); mesh phase 0 is the instant a tooth pair's contact line
 /// enters the path of contact at the face z = 0. The phase advances by one
@@ -70,21 +72,5 @@ impl StiffnessCurve {
         };
         let j = if i + 1 == n { 0 } else { i + 1 };
         self.samples_n_per_m[i] * (1.0 - t) + self.samples_n_per_m[j] * t
-    }
-}
-
-/// floor(x) by truncation toward zero, exact for |x| < 2^52 (larger
-/// values, and NaN, are left to the standard library).
-#[inline]
-fn floor(x: f64) -> f64 {
-    if x.abs() < 4.0e15 {
-        let t = x as i64 as f64;
-        if t > x {
-            t - 1.0
-        } else {
-            t
-        }
-    } else {
-        x.floor()
     }
 }

@@ -124,9 +124,26 @@ impl DeadTime {
     /// (the b and c axes are the a axis turned by -+120 deg).
     #[inline(always)]
     pub fn voltage_error_dq(&self, i: Dq, theta_e: f64) -> Dq {
+        self.voltage_error_at(i, crate::numeric::sin_cos(theta_e))
+    }
+
+    /// [`Self::voltage_error_dq`] with the electrical angle's sine turned
+    /// from the last call's ([`crate::numeric::Turning`]).
+    #[inline(always)]
+    pub fn voltage_error_dq_turned(
+        &self,
+        i: Dq,
+        theta_e: f64,
+        turn: &mut crate::numeric::Turning,
+    ) -> Dq {
+        self.voltage_error_at(i, turn.sin_cos(theta_e))
+    }
+
+    /// The error at an electrical angle of sine `s` and cosine `c`.
+    #[inline(always)]
+    fn voltage_error_at(&self, i: Dq, (s, c): (f64, f64)) -> Dq {
         const C120: f64 = -0.5;
         const S120: f64 = 0.866_025_403_784_438_6;
-        let (s, c) = crate::numeric::sin_cos(theta_e);
         // Unit vectors of the three phase axes in the rotor frame.
         let axes = [
             (c, -s),

@@ -16,7 +16,7 @@
 
 use super::param::{Param, SpecError};
 use crate::drive::servo::Control;
-use crate::drive::{CoupledScenario, FeedDrive, MOTOR_SPEED_MAX_RAD_S};
+use crate::drive::{CoupledScenario, FeedDrive, PlantStep, MOTOR_SPEED_MAX_RAD_S};
 use crate::motor::RPM_PER_RAD_S;
 use crate::range::{num, Range};
 use serde::{Deserialize, Serialize};
@@ -76,6 +76,14 @@ pub struct ScenarioSpec {
     /// and feedback): the transmission error is then the following error.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub position_loop: bool,
+    /// Under sampled control, how the plant is stepped over each
+    /// current-loop period: `forcing` (ETD2 in forcing form, the default
+    /// of new work) or `dense` (the previous form: the same method with
+    /// three dense products a step; the two agree to the encoder's
+    /// quantisation). A sampled study stored before this field existed
+    /// ran, and reruns, `dense`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant_step: Option<PlantStep>,
 }
 
 fn default_feed() -> Param {
@@ -99,6 +107,7 @@ impl Default for ScenarioSpec {
             dead_time_v: None,
             control: None,
             position_loop: false,
+            plant_step: None,
         }
     }
 }
@@ -119,18 +128,23 @@ impl ScenarioSpec {
     /// Fill in the defaults of new work (studies, sweeps, comparisons)
     /// before it is stored, so that a later default never changes what
     /// stored work runs: sampled control, the drive as it runs (its tuner
-    /// tunes on the sampled drive's own speed loop, `tune.plant` `drive`).
+    /// tunes on the sampled drive's own speed loop, `tune.plant` `drive`),
+    /// and under sampled control the `forcing` plant step.
     pub fn with_stored_defaults(mut self) -> Self {
-        self.control.get_or_insert(Control::Sampled);
+        if *self.control.get_or_insert(Control::Sampled) == Control::Sampled {
+            self.plant_step.get_or_insert(PlantStep::Forcing);
+        }
         self
     }
 
     /// A scenario read back from the store: new work is stored with its
     /// control spelled out ([`Self::with_stored_defaults`]), so one without
     /// it was stored before the field existed and ran, as it reruns, the
-    /// continuous model.
+    /// continuous model; a sampled one without its plant step ran `dense`.
     pub fn as_stored(mut self) -> Self {
-        self.control.get_or_insert(Control::Continuous);
+        if *self.control.get_or_insert(Control::Continuous) == Control::Sampled {
+            self.plant_step.get_or_insert(PlantStep::Dense);
+        }
         self
     }
 
@@ -169,6 +183,12 @@ impl ScenarioSpec {
         check("friction_n", &FRICTION_N, self.friction_n)?;
         if let Some(v) = self.dead_time_v {
             check("dead_time_v", &DEAD_TIME_V, v)?;
+        }
+        if self.plant_step.is_some() && self.control_model() != Control::Sampled {
+            return Err(SpecError::new(
+                "plant_step",
+                "chooses how the plant is stepped under sampled control; this scenario's control is continuous",
+            ));
         }
         Ok(())
     }
@@ -257,6 +277,7 @@ impl ScenarioSpec {
             window_start_s: START_UP_S,
             control: self.control_model(),
             position_loop: self.position_loop,
+            plant_step: self.plant_step.unwrap_or_default(),
             ..CoupledScenario::paper()
         })
     }
@@ -288,6 +309,11 @@ mod tests {
         });
         assert!(e.detail.contains("not both"), "{e}");
         let e = bad(|s| {
+            s.control = Some(Control::Continuous);
+            s.plant_step = Some(PlantStep::Dense);
+        });
+        assert_eq!(e.field, "plant_step");
+        let e = bad(|s| {
             s.feed_mm_s = Param::Range {
                 range: [5.0, 2000.0],
                 log: false,
@@ -295,6 +321,35 @@ mod tests {
             }
         });
         assert_eq!(e.field, "feed_mm_s.range[1]");
+    }
+
+    /// New sampled work is stored with the forcing plant step; sampled work
+    /// stored before the field reruns dense, as it ran; continuous work
+    /// has none.
+    #[test]
+    fn new_sampled_work_steps_in_forcing_form_and_stored_work_as_it_ran() {
+        let drive = FeedDrive::paper();
+        let new = ScenarioSpec::default().with_stored_defaults();
+        assert_eq!(new.plant_step, Some(PlantStep::Forcing));
+        let text = serde_json::to_string(&new).unwrap();
+        assert!(text.contains(r#""plant_step":"forcing""#), "{text}");
+        let back: ScenarioSpec = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.as_stored().plant_step, Some(PlantStep::Forcing));
+        let old: ScenarioSpec = serde_json::from_str(r#"{"control":"sampled"}"#).unwrap();
+        let old = old.as_stored();
+        assert_eq!(old.plant_step, Some(PlantStep::Dense));
+        assert_eq!(
+            old.to_coupled(&drive, 50.0).unwrap().plant_step,
+            PlantStep::Dense
+        );
+        assert_eq!(
+            ScenarioSpec::fixed(50.0, 5.0)
+                .with_stored_defaults()
+                .plant_step,
+            None
+        );
+        let old: ScenarioSpec = serde_json::from_str("{}").unwrap();
+        assert_eq!(old.as_stored().plant_step, None);
     }
 
     #[test]

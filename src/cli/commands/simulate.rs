@@ -126,6 +126,14 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
                 CliError::Usage(format!("{flag}: {}", e.detail))
             })?;
             sc.motor_speed_rad_s = motor_rad_s;
+            if let Some(step) = args.plant_step {
+                if sc.control != Control::Sampled {
+                    return Err(CliError::Usage(
+                        "--plant-step: the plant step is chosen under --control sampled".into(),
+                    ));
+                }
+                sc.plant_step = step;
+            }
             if let Some(us) = args.step_us {
                 if sc.control == Control::Sampled {
                     return Err(CliError::Usage(

@@ -67,6 +67,10 @@ pub struct SimulationRequest {
     /// or `sampled` (the drive's digital loops).
     #[serde(default)]
     pub control: Option<crate::drive::servo::Control>,
+    /// Under sampled control, how the plant is stepped: `forcing` (the
+    /// default) or `dense` (the previous form of the same ETD2 step).
+    #[serde(default)]
+    pub plant_step: Option<crate::drive::PlantStep>,
     /// Include down-sampled time series (at most 2000 points).
     #[serde(default)]
     pub include_series: bool,
@@ -108,6 +112,7 @@ impl SimulationRequest {
                     .unwrap_or(crate::drive::servo::Control::Continuous),
             ),
             position_loop: false,
+            plant_step: self.plant_step,
         };
         spec.validate()?;
         Ok(spec)

@@ -5,7 +5,10 @@
 //! without end, whatever the input.
 
 use nalgebra::DMatrix;
+
+mod trig;
 use std::sync::OnceLock;
+pub use trig::{sin_cos, Turning};
 
 /// Nodes and weights of the n-point Gauss-Legendre rule on [-1, 1].
 ///
@@ -97,56 +100,21 @@ pub fn simpson(a: f64, b: f64, intervals: usize, mut f: impl FnMut(f64) -> f64) 
     sum * h / 3.0
 }
 
-/// sin and cos together, for the simulation's inner loop (three calls per
-/// evaluation; libm's sincos was 28 % of a run in the profile).
-///
-/// Cody-Waite reduction by pi/2 with a three-part constant (33, 33 and 53
-/// bits: k * part is exact for |k| < 2^20), then Taylor polynomials on
-/// |r| <= pi/4 to r^17 and r^18, whose truncation error is below 1e-19.
-/// Agrees with the standard library to 1e-15 for |x| < 1e5 rad (tested);
-/// larger arguments fall back to it.
+/// floor(x) by truncation toward zero, exact for |x| < 2^52 (larger
+/// values, and NaN, are left to the standard library): x86-64's baseline
+/// has no rounding instruction, and f64::floor is a libm call, which
+/// showed in the simulation's profile (the stiffness lookup, the encoder).
 #[inline]
-pub fn sin_cos(x: f64) -> (f64, f64) {
-    // NaN falls through to the standard library too.
-    if x.abs() >= 1e5 || x.is_nan() {
-        return x.sin_cos();
-    }
-    const TWO_OVER_PI: f64 = std::f64::consts::FRAC_2_PI;
-    const PIO2_1: f64 = 1.570_796_326_734_125_6; // first 33 bits of pi/2
-    const PIO2_2: f64 = 6.077_100_506_303_966e-11; // next 33 bits
-    const PIO2_3: f64 = 2.022_266_248_795_950_6e-21; // the rest
-                                                     // Round to nearest by the 1.5 * 2^52 trick (|x| < 1e5 keeps it exact):
-                                                     // f64::round was a libm call in the profile.
-    const SHIFTER: f64 = 6_755_399_441_055_744.0;
-    let k = (x * TWO_OVER_PI + SHIFTER) - SHIFTER;
-    let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3;
-    let r2 = r * r;
-    // sin r = r (1 - r^2/3! + r^4/5! - ...), cos r = 1 - r^2/2! + r^4/4! - ...
-    let s = r
-        * (1.0
-            + r2 * (-1.0 / 6.0
-                + r2 * (1.0 / 120.0
-                    + r2 * (-1.0 / 5040.0
-                        + r2 * (1.0 / 362_880.0
-                            + r2 * (-1.0 / 39_916_800.0
-                                + r2 * (1.0 / 6_227_020_800.0
-                                    + r2 * (-1.0 / 1_307_674_368_000.0
-                                        + r2 * (1.0 / 355_687_428_096_000.0)))))))));
-    let c = 1.0
-        + r2 * (-0.5
-            + r2 * (1.0 / 24.0
-                + r2 * (-1.0 / 720.0
-                    + r2 * (1.0 / 40_320.0
-                        + r2 * (-1.0 / 3_628_800.0
-                            + r2 * (1.0 / 479_001_600.0
-                                + r2 * (-1.0 / 87_178_291_200.0
-                                    + r2 * (1.0 / 20_922_789_888_000.0
-                                        + r2 * (-1.0 / 6_402_373_705_728_000.0)))))))));
-    match (k as i64).rem_euclid(4) {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
+pub fn floor(x: f64) -> f64 {
+    if x.abs() < 4.0e15 {
+        let t = x as i64 as f64;
+        if t > x {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        x.floor()
     }
 }
 
@@ -544,28 +512,6 @@ mod tests {
                 h * phi2
             );
         }
-    }
-
-    #[test]
-    fn fast_sin_cos_agrees_with_the_standard_library() {
-        let mut worst: f64 = 0.0;
-        let mut x = -1.0e5;
-        while x < 1.0e5 {
-            let (s, c) = sin_cos(x);
-            let (s0, c0) = x.sin_cos();
-            worst = worst.max((s - s0).abs()).max((c - c0).abs());
-            x += 0.618_033_988_7;
-        }
-        for k in -200..200 {
-            // Near the reduction's quadrant boundaries.
-            let x = k as f64 * std::f64::consts::FRAC_PI_4;
-            let (s, c) = sin_cos(x);
-            let (s0, c0) = x.sin_cos();
-            worst = worst.max((s - s0).abs()).max((c - c0).abs());
-        }
-        assert!(worst < 1e-15, "{worst}");
-        assert_eq!(sin_cos(1e6), 1e6f64.sin_cos());
-        assert!(sin_cos(f64::NAN).0.is_nan());
     }
 
     #[test]

@@ -1,0 +1,334 @@
+//! The plant under a sampled controller's held voltage in forcing form,
+//! and its ETD2 step ([`Etd2Held`], the default plant step).
+//!
+//! Over one current-loop period the plant is x' = A x + B n(x, t): A its
+//! linear part ([`Physics::LinearPlant`]: the mechanics at the mean mesh
+//! stiffness, the windings' resistance and back-EMF, no controller), and
+//! all the rest enters through six forcing inputs, each reaching one to
+//! three rows:
+//!
+//! | n | what | enters |
+//! |---|---|---|
+//! | dT, N m | reluctance torque, T_e - K_t i_q | motor speed, twist rate (1/J_m) |
+//! | df_n, N | the mesh force's stiffness ripple and meshing-error terms | twist, mesh and support rates |
+//! | f_l, N | friction and load on the carriage | support rate (1/m_l) |
+//! | omega_ref, rad/s | the speed command | motor lag |
+//! | v_d, v_q, V | the held voltage, the dead-time error and the d-q cross-coupling | the currents (1/L_d, 1/L_q) |
+//!
+//! with B the 10 x 6 matrix of where each enters. ETD2RK in this form is
+//!   a       = E x_n + P1 B n(x_n, t_n)
+//!   x_{n+1} = a + P2 B [n(a, t_n + h) - n(x_n, t_n)]
+//! (E = e^{hA}, P1 = h phi_1(hA), P2 = h phi_2(hA)): the same method as
+//! the dense [`super::integrate::Etd2Plant`] (the two agree to rounding,
+//! tested), with one 10 x 16 and one 10 x 6 product a step instead of
+//! three 10 x 10 ones, evaluations that skip the linear part's arithmetic,
+//! and the meshing error's and the dead time's sines turned from the last
+//! evaluation's ([`Turning`]) instead of computed afresh. Measured in
+//! `cargo bench --bench servo`, beside the dense step (README).
+
+use super::integrate::{PLANT, PLANT_STATES as P};
+use super::model::{Inputs, Physics, State};
+use super::params::DriveModel;
+use crate::motor::transforms::Dq;
+use crate::numeric::{phi_propagators, Turning};
+use nalgebra::DMatrix;
+
+/// The forcing inputs: reluctance torque, mesh force, load force, speed
+/// command, d and q voltage.
+pub const FORCINGS: usize = 6;
+const F: usize = FORCINGS;
+
+/// Indices into the plant's ten states ([`PLANT`] of the full state).
+mod px {
+    pub const OMEGA_M: usize = 0;
+    pub const LAG: usize = 1;
+    pub const TWIST: usize = 2;
+    pub const TWIST_RATE: usize = 3;
+    pub const MESH: usize = 4;
+    pub const MESH_RATE: usize = 5;
+    pub const SUPPORT_RATE: usize = 7;
+    pub const I_D: usize = 8;
+    pub const I_Q: usize = 9;
+}
+
+/// The angles whose sines an evaluation needs, each turned from its last
+/// value: the meshing error's shaft and mesh terms, the electrical angle.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Turns {
+    mesh: [Turning; 2],
+    electrical: Turning,
+}
+
+impl DriveModel {
+    /// The six forcing inputs n(x, t) of the plant under the held voltage
+    /// `u` at the plant state `x` (see the module's table), the command's
+    /// speed and angle at t being `reference` (`inputs.speed.at(t)`).
+    #[inline(always)]
+    pub(crate) fn held_forcing(
+        &self,
+        x: &[f64; P],
+        t: f64,
+        inputs: &Inputs,
+        u: Dq,
+        (omega_ref, theta_ref): (f64, f64),
+        turns: &mut Turns,
+    ) -> [f64; F] {
+        use px::*;
+        let d = &self.drive;
+        let motor = &d.motor;
+        let k = &self.k;
+        let (r, ca) = (self.pitch_radius_m, self.cos_alpha_n);
+        let theta_m = theta_ref - x[LAG];
+        let theta_g = (theta_m - x[TWIST]) * k.inv_ratio;
+        let omega_g = (x[OMEGA_M] - x[TWIST_RATE]) * k.inv_ratio;
+        let v_l = r * omega_g - x[MESH_RATE] - x[SUPPORT_RATE];
+
+        // The mesh force beyond k_mean cos(a_n) q_n + c_n cos(a_n) q_n'.
+        let (e, slope) = if inputs.mesh_error {
+            let (mut e, mut slope) = self
+                .meshing_error
+                .error_and_slope_turned(theta_g, &mut turns.mesh);
+            if let Some(rack) = &d.rack {
+                let (er, sr) = rack.error_and_slope(r * theta_g);
+                e += er;
+                slope += r * sr;
+            }
+            (e, slope)
+        } else {
+            (0.0, 0.0)
+        };
+        let k_n = self.curve.stiffness_at(k.phase_per_rad * theta_g);
+        let df_n = (k_n - self.curve.mean_n_per_m) * ca * x[MESH]
+            - ca * ca * (k_n * e + self.mesh_damping_n_s_per_m * slope * omega_g);
+        let f_l = inputs.friction_n * (v_l * k.inv_vs).tanh() + inputs.load_force(t);
+
+        let current = Dq {
+            d: x[I_D],
+            q: x[I_Q],
+        };
+        let p = motor.pole_pairs as f64;
+        let applied = match &inputs.dead_time {
+            Some(dt) => {
+                let err = dt.voltage_error_dq_turned(current, p * theta_m, &mut turns.electrical);
+                Dq {
+                    d: u.d + err.d,
+                    q: u.q + err.q,
+                }
+            }
+            None => u,
+        };
+        let omega_e = p * x[OMEGA_M];
+        [
+            motor.torque_n_m(current) - motor.torque_constant_n_m_per_a() * current.q,
+            df_n,
+            f_l,
+            omega_ref,
+            applied.d + omega_e * motor.lq_h * current.q,
+            applied.q - omega_e * motor.ld_h * current.d,
+        ]
+    }
+
+    /// B: where each forcing input enters the plant's rates (10 x 6).
+    pub(crate) fn held_forcing_matrix(&self) -> DMatrix<f64> {
+        use px::*;
+        let k = &self.k;
+        let r = self.pitch_radius_m;
+        let mut b = DMatrix::zeros(P, F);
+        // Torque on the motor: its speed, and the twist through it.
+        b[(OMEGA_M, 0)] = k.inv_jm;
+        b[(TWIST_RATE, 0)] = k.inv_jm;
+        // Mesh force: on the pinion's rotation (through the twist and the
+        // mesh deflection) and translation (mesh and support deflections).
+        b[(TWIST_RATE, 1)] = self.drive.mechanics.ratio * r * k.inv_jg;
+        b[(MESH_RATE, 1)] = -(r * r * k.inv_jg + k.inv_mg);
+        b[(SUPPORT_RATE, 1)] = k.inv_mg;
+        b[(SUPPORT_RATE, 2)] = k.inv_ml;
+        b[(LAG, 3)] = 1.0;
+        b[(I_D, 4)] = k.inv_ld;
+        b[(I_Q, 5)] = k.inv_lq;
+        b
+    }
+}
+
+/// ETD2 on the plant under a held voltage in forcing form (see the module).
+#[derive(Debug, Clone)]
+pub struct Etd2Held {
+    pub step_s: f64,
+    /// [E | P1 B] column by column: the ten states', then the six forcings'.
+    first: [[f64; P]; P + F],
+    /// P2 B, column by column.
+    second: [[f64; P]; F],
+    turns: Turns,
+}
+
+impl Etd2Held {
+    pub fn new(model: &DriveModel, step_s: f64) -> Self {
+        let full = model.linear_matrix_of(Physics::LinearPlant);
+        // The PI integrals' rows and columns are zero: the plant's block
+        // has its own exponential.
+        let a = DMatrix::from_fn(P, P, |i, j| full[(PLANT[i], PLANT[j])]);
+        let (e, p1, p2) = phi_propagators(&a, step_s);
+        let b = model.held_forcing_matrix();
+        let (p1b, p2b) = (&p1 * &b, &p2 * &b);
+        let column = |m: &DMatrix<f64>, j: usize| std::array::from_fn(|i| m[(i, j)]);
+        Self {
+            step_s,
+            first: std::array::from_fn(|j| {
+                if j < P {
+                    column(&e, j)
+                } else {
+                    column(&p1b, j - P)
+                }
+            }),
+            second: std::array::from_fn(|j| column(&p2b, j)),
+            turns: Turns::default(),
+        }
+    }
+
+    /// One step from (x, t) with the controller's held voltage `u`, the
+    /// command's speed and angle at t being `reference` (the controller
+    /// has just read them).
+    #[inline]
+    pub fn step(
+        &mut self,
+        model: &DriveModel,
+        x: &State,
+        t: f64,
+        inputs: &Inputs,
+        u: Dq,
+        reference: (f64, f64),
+    ) -> State {
+        let x0: [f64; P] = std::array::from_fn(|i| x[PLANT[i]]);
+        let n0 = model.held_forcing(&x0, t, inputs, u, reference, &mut self.turns);
+        let mut a = [0.0; P];
+        let (states, forcings) = self.first.split_at(P);
+        for (col, s) in states.iter().zip(&x0) {
+            axpy(&mut a, col, *s);
+        }
+        for (col, s) in forcings.iter().zip(&n0) {
+            axpy(&mut a, col, *s);
+        }
+        let t1 = t + self.step_s;
+        let n1 = model.held_forcing(&a, t1, inputs, u, inputs.speed.at(t1), &mut self.turns);
+        for ((col, s1), s0) in self.second.iter().zip(&n1).zip(&n0) {
+            axpy(&mut a, col, s1 - s0);
+        }
+        let mut out = State::zeros();
+        for (i, &k) in PLANT.iter().enumerate() {
+            out[k] = a[i];
+        }
+        out
+    }
+}
+
+/// y += s col.
+#[inline(always)]
+fn axpy(y: &mut [f64; P], col: &[f64; P], s: f64) {
+    for (y, c) in y.iter_mut().zip(col) {
+        *y += c * s;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::integrate::Etd2Plant;
+    use super::super::model::ix;
+    use super::super::FeedDrive;
+    use super::*;
+    use crate::motor::DeadTime;
+
+    /// The size of each state in a run (rad/s, rad, m, m/s, A).
+    const SCALE: [f64; 13] = [
+        80.0, 0.01, 0.0, 1e-4, 0.05, 3e-6, 1e-3, 1e-6, 1e-3, 3.0, 20.0, 0.0, 0.0,
+    ];
+
+    /// Random states of the size a run reaches.
+    fn states(n: usize) -> Vec<State> {
+        let mut seed = 7u64;
+        let mut next = move || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        (0..n)
+            .map(|_| State::from_fn(|i, _| SCALE[i] * next()))
+            .collect()
+    }
+
+    fn inputs(model: &DriveModel) -> Inputs {
+        let mut sc = crate::drive::CoupledScenario::paper();
+        sc.load_steps = vec![(0.5, 120.0)];
+        let mut inputs = sc.inputs(model);
+        inputs.dead_time = Some(DeadTime::new(6.2));
+        inputs
+    }
+
+    /// A x + B n(x, t) is the model's own derivative under the held
+    /// voltage, row by row to rounding, on the real rack and with unequal
+    /// inductances (reluctance torque), with dead time, friction and a load.
+    #[test]
+    fn the_forcing_form_is_the_models_derivative() {
+        for mut drive in [FeedDrive::paper(), FeedDrive::paper_rack()] {
+            drive.motor.ld_h *= 0.8;
+            let model = drive.model().unwrap();
+            let inputs = inputs(&model);
+            let a = model.linear_matrix_of(Physics::LinearPlant);
+            let b = model.held_forcing_matrix();
+            let u = Dq { d: 3.5, q: -41.0 };
+            for (k, x) in states(200).iter().enumerate() {
+                let t = 0.013 * k as f64;
+                let want = model.derivative(x, t, &inputs, Physics::Held(u));
+                let xp: [f64; P] = std::array::from_fn(|i| x[PLANT[i]]);
+                let reference = inputs.speed.at(t);
+                let n = model.held_forcing(&xp, t, &inputs, u, reference, &mut Turns::default());
+                let ax = a * x;
+                for (i, &row) in PLANT.iter().enumerate() {
+                    let bn: f64 = (0..F).map(|j| b[(i, j)] * n[j]).sum();
+                    let got = ax[row] + bn;
+                    // Rounding of the terms each side sums.
+                    let size = (0..P)
+                        .map(|j| (a[(row, PLANT[j])] * xp[j]).abs())
+                        .sum::<f64>()
+                        + (0..F).map(|j| (b[(i, j)] * n[j]).abs()).sum::<f64>();
+                    assert!(
+                        (got - want[row]).abs() <= 1e-13 * size.max(1e-300),
+                        "row {row}: {got} vs {}",
+                        want[row]
+                    );
+                }
+                assert_eq!(want[ix::SPEED_INT], 0.0);
+            }
+        }
+    }
+
+    /// The step is the dense ETD2 step of the same plant to rounding: over
+    /// 2000 steps of a spinning, loaded drive under a changing voltage, the
+    /// two stay within 1e-7 of each state's size. (Open loop, the steep
+    /// friction law near zero speed grows their first rounding, 1e-13 of
+    /// the size, by about a decade every 200 steps; closed, whole runs
+    /// agree to 1e-9: tests/simulate.rs.)
+    #[test]
+    fn the_forcing_step_is_the_dense_step() {
+        let model = FeedDrive::paper().model().unwrap();
+        let inputs = inputs(&model);
+        let h = 62.5e-6;
+        let dense = Etd2Plant::new(&model, h);
+        let mut forcing = Etd2Held::new(&model, h);
+        let (mut x, mut y) = (states(1)[0], states(1)[0]);
+        x[ix::SPEED_INT] = 0.0;
+        y[ix::SPEED_INT] = 0.0;
+        let mut worst: f64 = 0.0;
+        for n in 0..2000 {
+            let t = n as f64 * h;
+            let u = Dq {
+                d: 2.0 * (t * 300.0).sin(),
+                q: 40.0 + 5.0 * (t * 900.0).cos(),
+            };
+            x = dense.step(&model, &x, t, &inputs, u);
+            y = forcing.step(&model, &y, t, &inputs, u, inputs.speed.at(t));
+            for i in PLANT {
+                worst = worst.max((x[i] - y[i]).abs() / SCALE[i]);
+            }
+        }
+        assert!(worst < 1e-7, "worst difference {worst:e} of a state's size");
+    }
+}
