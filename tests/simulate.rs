@@ -626,3 +626,53 @@ fn the_sampled_plant_steps_match_a_fine_rk4_reference() {
         worst * 100.0
     );
 }
+
+/// Across the design space's helix (12 deg has the deepest stiffness
+/// ripple, the forcing the step treats explicitly) and grades, at a slow
+/// and a fast feed: the forcing step within 0.5 % of the RK4 reference in
+/// TE RMS and 1 % in the mesh line, as on the paper gear (measured: 1e-6
+/// and 1e-4 at most).
+#[test]
+fn the_forcing_plant_step_holds_across_helix_grade_and_feed() {
+    use feedopt::drive::servo::Control;
+    use feedopt::gear::GearDesign;
+    for (helix_deg, grade, feed_m_s) in [(12.0, 9, 0.1), (28.0, 4, 0.1), (12.0, 4, 0.3)] {
+        let mut spec = GearDesign::paper().spec();
+        spec.helix_deg = helix_deg;
+        let mut drive = FeedDrive::with_gear(GearDesign::new(&spec).unwrap());
+        drive.grade = grade;
+        let model = drive.model().unwrap();
+        let mut sc = CoupledScenario::paper();
+        sc.control = Control::Sampled;
+        sc.motor_speed_rad_s = drive.motor_rad_s(feed_m_s);
+        sc.duration_s = 1.0 + 0.2 / feed_m_s;
+        sc.dead_time_v = Some(6.2);
+        let score = |sc: &CoupledScenario| {
+            score_coupled(&model, sc, &simulate_coupled(&model, sc).unwrap())
+        };
+        let forcing = score(&sc);
+        sc.method = Method::Rk4 { step_s: 1e-6 };
+        let reference = score(&sc);
+        let what = format!("helix {helix_deg}, grade {grade}, {feed_m_s} m/s");
+        assert!(
+            rel(forcing.te_rms_um, reference.te_rms_um) < 0.005,
+            "{what}: {} vs {}",
+            forcing.te_rms_um,
+            reference.te_rms_um
+        );
+        let mesh = |s: &feedopt::drive::CoupledScores| {
+            let f = s.characteristic.f_mesh_hz;
+            s.te_peaks
+                .iter()
+                .find(|p| (p.hz - f).abs() < 0.2)
+                .map(|p| p.amplitude)
+                .unwrap_or_else(|| panic!("{what}: no mesh line"))
+        };
+        assert!(
+            rel(mesh(&forcing), mesh(&reference)) < 0.01,
+            "{what}: mesh line {} vs {}",
+            mesh(&forcing),
+            mesh(&reference)
+        );
+    }
+}

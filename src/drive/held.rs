@@ -15,16 +15,28 @@
 //! | omega_ref, rad/s | the speed command | motor lag |
 //! | v_d, v_q, V | the held voltage, the dead-time error and the d-q cross-coupling | the currents (1/L_d, 1/L_q) |
 //!
-//! with B the 10 x 6 matrix of where each enters. ETD2RK in this form is
-//!   a       = E x_n + P1 B n(x_n, t_n)
-//!   x_{n+1} = a + P2 B [n(a, t_n + h) - n(x_n, t_n)]
-//! (E = e^{hA}, P1 = h phi_1(hA), P2 = h phi_2(hA)): the same method as
-//! the dense [`super::integrate::Etd2Plant`] (the two agree to rounding,
-//! tested), with one 10 x 16 and one 10 x 6 product a step instead of
-//! three 10 x 10 ones, evaluations that skip the linear part's arithmetic,
-//! and the meshing error's and the dead time's sines turned from the last
-//! evaluation's ([`Turning`]) instead of computed afresh. Measured in
-//! `cargo bench --bench servo`, beside the dense step (README).
+//! with B the 10 x 6 matrix of where each enters. ETD2 in this form is
+//!   a_{n+1} = E x_n + P1 B n_n
+//!   x_{n+1} = a_{n+1} + P2 B (n_{n+1} - n_n),   n_{n+1} = n(a_{n+1}, t_n + h)
+//! (E = e^{hA}, P1 = h phi_1(hA), P2 = h phi_2(hA)), with the forcing
+//! evaluated once a step, at the predicted state a_{n+1}, and carried to
+//! the next step as its n_n (predict, evaluate, correct: PEC). ETD2RK,
+//! the dense [`super::integrate::Etd2Plant`], evaluates it twice, at a and
+//! again at the corrected x; the corrected state differs from a by
+//! P2 B (n_{n+1} - n_n) = O(h^2), so the carried evaluation perturbs the
+//! forcing by O(h^2) and the method stays second order (tested: halving
+//! the step quarters the error, against RK4 on the same plant). The held
+//! voltage enters n linearly, so the carried n takes the new period's
+//! voltage exactly.
+//!
+//! Against the dense step: one forcing evaluation a step instead of two,
+//! one 10 x 16 and one 10 x 6 product instead of three 10 x 10 ones,
+//! evaluations that skip the linear part's arithmetic, and the meshing
+//! error's and the dead time's sines turned from the last evaluation's
+//! ([`Turning`]) instead of computed afresh. On the sampled paper run the
+//! two are within 1.5e-7 of an RK4 reference in TE RMS and 0.7 % in every
+//! acceleration line below 1 kHz (tests/simulate.rs); the time of each is
+//! printed side by side by `cargo bench --bench servo` (README).
 
 use super::integrate::{PLANT, PLANT_STATES as P};
 use super::model::{Inputs, Physics, State};
@@ -37,6 +49,9 @@ use nalgebra::DMatrix;
 /// command, d and q voltage.
 pub const FORCINGS: usize = 6;
 const F: usize = FORCINGS;
+/// The d and q voltage among them, in V.
+const VOLT_D: usize = 4;
+const VOLT_Q: usize = 5;
 
 /// Indices into the plant's ten states ([`PLANT`] of the full state).
 mod px {
@@ -150,7 +165,9 @@ impl DriveModel {
     }
 }
 
-/// ETD2 on the plant under a held voltage in forcing form (see the module).
+/// ETD2 on the plant under a held voltage in forcing form, one forcing
+/// evaluation a step (see the module). Steps follow each other: the last
+/// step's evaluation is carried to the one that starts where it ended.
 #[derive(Debug, Clone)]
 pub struct Etd2Held {
     pub step_s: f64,
@@ -159,6 +176,8 @@ pub struct Etd2Held {
     /// P2 B, column by column.
     second: [[f64; P]; F],
     turns: Turns,
+    /// The last step's end: its time, forcing and held voltage.
+    carried: Option<(f64, [f64; F], Dq)>,
 }
 
 impl Etd2Held {
@@ -182,6 +201,7 @@ impl Etd2Held {
             }),
             second: std::array::from_fn(|j| column(&p2b, j)),
             turns: Turns::default(),
+            carried: None,
         }
     }
 
@@ -199,7 +219,15 @@ impl Etd2Held {
         reference: (f64, f64),
     ) -> State {
         let x0: [f64; P] = std::array::from_fn(|i| x[PLANT[i]]);
-        let n0 = model.held_forcing(&x0, t, inputs, u, reference, &mut self.turns);
+        let n0 = match self.carried.take() {
+            // The step that ended here: its forcing, with this period's voltage.
+            Some((t_end, mut n, v)) if (t - t_end).abs() < 0.5 * self.step_s => {
+                n[VOLT_D] += u.d - v.d;
+                n[VOLT_Q] += u.q - v.q;
+                n
+            }
+            _ => model.held_forcing(&x0, t, inputs, u, reference, &mut self.turns),
+        };
         let mut a = [0.0; P];
         let (states, forcings) = self.first.split_at(P);
         for (col, s) in states.iter().zip(&x0) {
@@ -213,6 +241,7 @@ impl Etd2Held {
         for ((col, s1), s0) in self.second.iter().zip(&n1).zip(&n0) {
             axpy(&mut a, col, s1 - s0);
         }
+        self.carried = Some((t1, n1, u));
         let mut out = State::zeros();
         for (i, &k) in PLANT.iter().enumerate() {
             out[k] = a[i];
@@ -300,35 +329,66 @@ mod tests {
         }
     }
 
-    /// The step is the dense ETD2 step of the same plant to rounding: over
-    /// 2000 steps of a spinning, loaded drive under a changing voltage, the
-    /// two stay within 1e-7 of each state's size. (Open loop, the steep
-    /// friction law near zero speed grows their first rounding, 1e-13 of
-    /// the size, by about a decade every 200 steps; closed, whole runs
-    /// agree to 1e-9: tests/simulate.rs.)
+    /// Second order, and as accurate as the dense ETD2RK step: over 20 ms
+    /// of the plant spinning at the paper's feed under a held voltage, with
+    /// dead time, friction and the meshing error, the error against RK4 at
+    /// h/64 falls by about four when the step halves (62.5, 31.25, 15.6
+    /// us), and at the current loop's 62.5 us it is within 3 times the
+    /// dense step's.
     #[test]
-    fn the_forcing_step_is_the_dense_step() {
+    fn the_forcing_step_is_second_order_and_as_accurate_as_the_dense_one() {
+        use super::super::integrate::rk4_held;
         let model = FeedDrive::paper().model().unwrap();
         let inputs = inputs(&model);
-        let h = 62.5e-6;
-        let dense = Etd2Plant::new(&model, h);
-        let mut forcing = Etd2Held::new(&model, h);
-        let (mut x, mut y) = (states(1)[0], states(1)[0]);
-        x[ix::SPEED_INT] = 0.0;
-        y[ix::SPEED_INT] = 0.0;
-        let mut worst: f64 = 0.0;
-        for n in 0..2000 {
-            let t = n as f64 * h;
-            let u = Dq {
-                d: 2.0 * (t * 300.0).sin(),
-                q: 40.0 + 5.0 * (t * 900.0).cos(),
-            };
-            x = dense.step(&model, &x, t, &inputs, u);
-            y = forcing.step(&model, &y, t, &inputs, u, inputs.speed.at(t));
-            for i in PLANT {
-                worst = worst.max((x[i] - y[i]).abs() / SCALE[i]);
+        let omega = 750.73 / crate::motor::RPM_PER_RAD_S;
+        let mut x0 = State::zeros();
+        x0[ix::OMEGA_M] = omega;
+        x0[ix::I_Q] = 4.0;
+        let motor = &model.drive.motor;
+        let u = Dq {
+            d: -0.5,
+            q: motor.pole_pairs as f64 * omega * motor.flux_linkage_wb + motor.resistance_ohm * 4.0,
+        };
+        let span = 0.02;
+        let run = |h: f64, step: &mut dyn FnMut(&State, f64) -> State| {
+            let mut x = x0;
+            for n in 0..(span / h).round() as usize {
+                x = step(&x, n as f64 * h);
             }
+            x
+        };
+        let h0 = 62.5e-6;
+        let reference = run(h0 / 64.0, &mut |x, t| {
+            rk4_held(&model, x, t, h0 / 64.0, 1, &inputs, u)
+        });
+        let error = |x: &State| {
+            PLANT
+                .iter()
+                .map(|&i| (x[i] - reference[i]).abs() / SCALE[i])
+                .fold(0.0, f64::max)
+        };
+        let forcing: Vec<f64> = [h0, h0 / 2.0, h0 / 4.0]
+            .iter()
+            .map(|&h| {
+                let mut e = Etd2Held::new(&model, h);
+                error(&run(h, &mut |x, t| {
+                    e.step(&model, x, t, &inputs, u, inputs.speed.at(t))
+                }))
+            })
+            .collect();
+        let dense = Etd2Plant::new(&model, h0);
+        let dense = error(&run(h0, &mut |x, t| dense.step(&model, x, t, &inputs, u)));
+        for k in 0..2 {
+            let ratio = forcing[k] / forcing[k + 1];
+            assert!(
+                (3.0..6.0).contains(&ratio),
+                "errors {forcing:?}: ratio {ratio}"
+            );
         }
-        assert!(worst < 1e-7, "worst difference {worst:e} of a state's size");
+        assert!(
+            forcing[0] < 3.0 * dense,
+            "forcing {} vs dense {dense}",
+            forcing[0]
+        );
     }
 }
