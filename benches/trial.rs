@@ -37,66 +37,103 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// The sampled study with the plant stepped as before the forcing form.
+const SAMPLED_DENSE_SPEC: &str = r#"{"name":"trial profile, sampled, dense plant step","scenario":{"duration_s":10,"plant_step":"dense"},
+    "gear":{"helix_deg":{"range":[12,28]},"grade":{"range":[4,9],"int":true}},
+    "controller":{"tune":{"ms":1.4}},
+    "objectives":[{"metric":"te_rms_um","direction":"min"}],
+    "sampler":{"kind":"lhs","trials":15,"seed":5}}"#;
+
 fn main() {
-    profile(
+    profile(&[(
         "one trial, paper-coupled 10 s, continuous, tuned on the rigid plant (M_s 1.4, 250 us)",
         SPEC,
-    );
-    profile(
-        "one trial, paper-coupled 10 s, sampled, tuned on the sampled drive (M_s 1.4)",
-        SAMPLED_SPEC,
-    );
+    )]);
+    // The two plant steps trial by trial, so that the machine's drift
+    // falls on both.
+    profile(&[
+        (
+            "one trial, paper-coupled 10 s, sampled, tuned on the sampled drive (M_s 1.4)",
+            SAMPLED_SPEC,
+        ),
+        (
+            "the same, the plant stepped dense (before the forcing form)",
+            SAMPLED_DENSE_SPEC,
+        ),
+    ]);
     the_rest();
 }
 
-/// The phases of one study's trials, medians.
-fn profile(label: &str, json: &str) {
-    let spec: StudySpec = serde_json::from_str(json).expect("the bench's spec parses");
-    let trials = sample(&spec);
-    // One trial to warm the caches and the allocator, not counted.
-    evaluate_profiled(&spec, &trials[0], &Budget::unlimited());
-    let mut names: Vec<&'static str> = Vec::new();
-    let mut laps: Vec<Vec<f64>> = Vec::new();
-    let (mut walls, mut encode_ms, mut stored_bytes) = (Vec::new(), Vec::new(), Vec::new());
-    for params in &trials {
-        let (outcome, phases) = evaluate_profiled(&spec, params, &Budget::unlimited());
-        let Outcome::Complete {
-            metrics,
-            artifacts,
-            wall_ms,
-        } = outcome
-        else {
-            panic!("the bench's trials complete: {outcome:?}");
-        };
-        for (k, (name, ms)) in phases.0.iter().enumerate() {
-            if names.len() <= k {
-                names.push(name);
-                laps.push(Vec::new());
+/// The phases of each study's trials, medians, the studies' trials taken
+/// in turn.
+fn profile(studies: &[(&str, &str)]) {
+    struct Laps {
+        names: Vec<&'static str>,
+        laps: Vec<Vec<f64>>,
+        walls: Vec<f64>,
+        encode_ms: Vec<f64>,
+        stored_bytes: Vec<f64>,
+    }
+    let specs: Vec<StudySpec> = studies
+        .iter()
+        .map(|(_, json)| serde_json::from_str(json).expect("the bench's spec parses"))
+        .collect();
+    let trials: Vec<_> = specs.iter().map(sample).collect();
+    // One trial each to warm the caches and the allocator, not counted.
+    for (spec, t) in specs.iter().zip(&trials) {
+        evaluate_profiled(spec, &t[0], &Budget::unlimited());
+    }
+    let mut all: Vec<Laps> = specs
+        .iter()
+        .map(|_| Laps {
+            names: Vec::new(),
+            laps: Vec::new(),
+            walls: Vec::new(),
+            encode_ms: Vec::new(),
+            stored_bytes: Vec::new(),
+        })
+        .collect();
+    for k in 0..trials[0].len() {
+        for ((spec, t), laps) in specs.iter().zip(&trials).zip(&mut all) {
+            let (outcome, phases) = evaluate_profiled(spec, &t[k], &Budget::unlimited());
+            let Outcome::Complete {
+                metrics,
+                artifacts,
+                wall_ms,
+            } = outcome
+            else {
+                panic!("the bench's trials complete: {outcome:?}");
+            };
+            for (j, (name, ms)) in phases.0.iter().enumerate() {
+                if laps.names.len() <= j {
+                    laps.names.push(name);
+                    laps.laps.push(Vec::new());
+                }
+                laps.laps[j].push(*ms);
             }
-            laps[k].push(*ms);
+            laps.walls.push(wall_ms);
+            let t = Instant::now();
+            let m = serde_json::to_string(&metrics).expect("metrics serialise");
+            let a = serde_json::to_string(&artifacts).expect("artifacts serialise");
+            laps.encode_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            laps.stored_bytes.push((m.len() + a.len()) as f64);
         }
-        walls.push(wall_ms);
-        let t = Instant::now();
-        let m = serde_json::to_string(&metrics).expect("metrics serialise");
-        let a = serde_json::to_string(&artifacts).expect("artifacts serialise");
-        encode_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        stored_bytes.push((m.len() + a.len()) as f64);
     }
-    let wall = median(walls);
-    println!(
-        "{label}, one core: {wall:.2} ms (median of {}; goal <= 10 ms)",
-        trials.len()
-    );
-    for (name, v) in names.iter().zip(laps) {
-        let ms = median(v);
-        println!("  {name:<50} {ms:>7.3} ms  {:>5.1} %", ms / wall * 100.0);
+    for ((label, _), laps) in studies.iter().zip(all) {
+        let n = laps.walls.len();
+        let wall = median(laps.walls);
+        println!("{label}, one core: {wall:.2} ms (median of {n}; goal <= 10 ms)");
+        for (name, v) in laps.names.iter().zip(laps.laps) {
+            let ms = median(v);
+            println!("  {name:<50} {ms:>7.3} ms  {:>5.1} %", ms / wall * 100.0);
+        }
+        println!(
+            "  {:<50} {:>7.3} ms  ({:.0} bytes of metrics and artifacts JSON)",
+            "serialisation (metrics, artifacts)",
+            median(laps.encode_ms),
+            median(laps.stored_bytes)
+        );
     }
-    println!(
-        "  {:<50} {:>7.3} ms  ({:.0} bytes of metrics and artifacts JSON)",
-        "serialisation (metrics, artifacts)",
-        median(encode_ms),
-        median(stored_bytes)
-    );
 }
 
 /// The scores beside their first version, and the store's write.
