@@ -34,7 +34,7 @@
 //! evaluations that skip the linear part's arithmetic, and the meshing
 //! error's and the dead time's sines turned from the last evaluation's
 //! ([`Turning`]) instead of computed afresh. On the sampled paper run the
-//! two are within 1.5e-7 of an RK4 reference in TE RMS and 0.7 % in every
+//! forcing step is within 1e-7 of an RK4 reference in TE RMS and 0.6 % in every
 //! acceleration line below 1 kHz (tests/simulate.rs); the time of each is
 //! printed side by side by `cargo bench --bench servo` (README).
 
