@@ -17,6 +17,15 @@ fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
 
+/// The amplitude of the line within 0.2 Hz of `hz`.
+fn line_at(peaks: &[feedopt::analysis::Peak], hz: f64) -> f64 {
+    peaks
+        .iter()
+        .find(|p| (p.hz - hz).abs() < 0.2)
+        .map(|p| p.amplitude)
+        .unwrap_or_else(|| panic!("no line at {hz}"))
+}
+
 /// Least-squares amplitude of a sine of known frequency (with a mean) over
 /// samples at uniform times: the shaft line sits 2.25 bins from DC in a 9 s
 /// window, where a windowed FFT reading is least trustworthy.
@@ -224,13 +233,7 @@ fn etd2_matches_a_1_us_rk4_reference() {
         reference.te_rms_um
     );
     assert!((fast.te_mean_um - reference.te_mean_um).abs() < 1e-3);
-    let find = |peaks: &[feedopt::analysis::Peak], hz: f64| {
-        peaks
-            .iter()
-            .find(|p| (p.hz - hz).abs() < 0.2)
-            .map(|p| p.amplitude)
-            .unwrap_or_else(|| panic!("no line at {hz}"))
-    };
+    let find = line_at;
     assert_eq!(fast.window_revolutions, 1);
     let mesh = fast.characteristic.f_mesh_hz;
     assert!(rel(find(&fast.te_peaks, mesh), find(&reference.te_peaks, mesh)) < 0.01);
@@ -595,13 +598,7 @@ fn the_sampled_plant_steps_match_a_fine_rk4_reference() {
     let dense = score(&sc);
     sc.method = Method::Rk4 { step_s: 1e-6 };
     let reference = score(&sc);
-    let find = |peaks: &[feedopt::analysis::Peak], hz: f64| {
-        peaks
-            .iter()
-            .find(|p| (p.hz - hz).abs() < 0.2)
-            .map(|p| p.amplitude)
-            .unwrap_or_else(|| panic!("no line at {hz}"))
-    };
+    let find = line_at;
     let mesh = forcing.characteristic.f_mesh_hz;
     assert!(rel(forcing.te_rms_um, reference.te_rms_um) < 0.005);
     assert!(rel(forcing.te_rms_um, dense.te_rms_um) < 1e-4);
@@ -660,14 +657,8 @@ fn the_forcing_plant_step_holds_across_helix_grade_and_feed() {
             forcing.te_rms_um,
             reference.te_rms_um
         );
-        let mesh = |s: &feedopt::drive::CoupledScores| {
-            let f = s.characteristic.f_mesh_hz;
-            s.te_peaks
-                .iter()
-                .find(|p| (p.hz - f).abs() < 0.2)
-                .map(|p| p.amplitude)
-                .unwrap_or_else(|| panic!("{what}: no mesh line"))
-        };
+        let mesh =
+            |s: &feedopt::drive::CoupledScores| line_at(&s.te_peaks, s.characteristic.f_mesh_hz);
         assert!(
             rel(mesh(&forcing), mesh(&reference)) < 0.01,
             "{what}: mesh line {} vs {}",

@@ -100,15 +100,9 @@ impl DriveModel {
 
         // The mesh force beyond k_mean cos(a_n) q_n + c_n cos(a_n) q_n'.
         let (e, slope) = if inputs.mesh_error {
-            let (mut e, mut slope) = self
-                .meshing_error
-                .error_and_slope_turned(theta_g, &mut turns.mesh);
-            if let Some(rack) = &d.rack {
-                let (er, sr) = rack.error_and_slope(r * theta_g);
-                e += er;
-                slope += r * sr;
-            }
-            (e, slope)
+            self.meshing_error_at(theta_g, |m, theta| {
+                m.error_and_slope_turned(theta, &mut turns.mesh)
+            })
         } else {
             (0.0, 0.0)
         };

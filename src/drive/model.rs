@@ -290,14 +290,7 @@ impl DriveModel {
         let (k_n, e, e_rate) = if full {
             let phase = k.phase_per_rad * theta_g;
             let (e, slope) = if inputs.mesh_error {
-                let (mut e, mut slope) = self.meshing_error.error_and_slope(theta_g);
-                if let Some(rack) = &self.drive.rack {
-                    // The contact has travelled r theta_g along the rack.
-                    let (er, sr) = rack.error_and_slope(r * theta_g);
-                    e += er;
-                    slope += r * sr;
-                }
-                (e, slope)
+                self.meshing_error_at(theta_g, |m, theta| m.error_and_slope(theta))
             } else {
                 (0.0, 0.0)
             };
@@ -436,6 +429,27 @@ impl DriveModel {
             mesh_stiffness_n_per_m: k_n,
         };
         (dx, observed)
+    }
+
+    /// The meshing error along the line of action, m, and its slope per
+    /// pinion radian at pinion angle `theta_g`: the pinion's (from
+    /// `pinion`, which takes its sines afresh or turned) plus the rack's,
+    /// where the drive has one (the contact has travelled r theta_g along
+    /// it).
+    #[inline(always)]
+    pub(crate) fn meshing_error_at(
+        &self,
+        theta_g: f64,
+        pinion: impl FnOnce(&crate::gear::MeshingError, f64) -> (f64, f64),
+    ) -> (f64, f64) {
+        let (mut e, mut slope) = pinion(&self.meshing_error, theta_g);
+        if let Some(rack) = &self.drive.rack {
+            let r = self.pitch_radius_m;
+            let (er, sr) = rack.error_and_slope(r * theta_g);
+            e += er;
+            slope += r * sr;
+        }
+        (e, slope)
     }
 
     /// The continuous position loop's speed command and current
