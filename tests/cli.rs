@@ -470,6 +470,20 @@ fn hostile_numbers_are_refused_at_once_with_readable_numbers() {
         (&["simulate", "--duration-s", "1e300"], "exceeds 600 s"),
         (&["simulate", "--step-us", "1e-300"], "below 1 us"),
         (&["simulate", "--dead-time-v", "inf"], "exceeds 50 V"),
+        (
+            &["simulate", "--plant-step", "dense"],
+            "--plant-step: the plant step is chosen under --control sampled",
+        ),
+        (
+            &[
+                "simulate",
+                "--scenario",
+                "motor-step",
+                "--plant-step",
+                "dense",
+            ],
+            "the motor-step test runs the motor alone",
+        ),
         (&["stiffness", "--feed-mm-s=-1e-300"], "below 0 mm/s"),
         (&["serve", "--request-budget-s", "1e-9"], "below 0.1 s"),
         (

@@ -338,6 +338,20 @@ fn continuous_control_when_selected_is_the_default_to_the_byte() {
     sampled_args.extend(["--control", "sampled"]);
     let sampled = strip(json_of(&sampled_args));
     assert_ne!(default, sampled);
+    // Under sampled control the forcing plant step is the default, and
+    // the dense one a flag away: the same run to the encoder's counts.
+    let mut forcing_args = sampled_args.clone();
+    forcing_args.extend(["--plant-step", "forcing"]);
+    assert_eq!(sampled, strip(json_of(&forcing_args)));
+    let mut dense_args = sampled_args.clone();
+    dense_args.extend(["--plant-step", "dense"]);
+    let dense = strip(json_of(&dense_args));
+    assert_ne!(sampled, dense);
+    assert_eq!(sampled["plant_step"], "forcing");
+    assert_eq!(dense["plant_step"], "dense");
+    assert!(default.get("plant_step").is_none());
+    let te = |v: &Value| v["te_rms_um"].as_f64().expect("te_rms_um");
+    assert!((te(&sampled) - te(&dense)).abs() < 1e-4 * te(&dense));
 }
 
 /// The motions tune their loops for the drive that runs them: the speed PI

@@ -577,9 +577,9 @@ fn the_shaft_line_at_30_mm_s_comes_from_whole_revolutions_or_not_at_all() {
 /// 100 mm/s for the start-up and one whole revolution: the forcing form
 /// (the default) within issue 3's bounds of the reference (TE RMS 0.5 %,
 /// the mesh line 1 %, every acceleration line below 1 kHz that carries 5 %
-/// of the largest 2 %), and within 1e-4 of the dense form of the same
-/// method (they differ in rounding only, which the encoder's quantisation
-/// turns into the odd count of 2^20 a revolution; measured 6e-7 in TE RMS).
+/// of the largest 2 %), and within 1e-4 of the dense ETD2RK step (one
+/// evaluation a step against two: both second order; measured 5e-7 in TE
+/// RMS and 2e-6 in the mesh line).
 #[test]
 fn the_sampled_plant_steps_match_a_fine_rk4_reference() {
     use feedopt::drive::servo::Control;
@@ -664,6 +664,70 @@ fn the_forcing_plant_step_holds_across_helix_grade_and_feed() {
             "{what}: mesh line {} vs {}",
             mesh(&forcing),
             mesh(&reference)
+        );
+    }
+}
+
+/// The position-loop motions under the forcing plant step against RK4
+/// inside each period, with dead time: a reversal passes through zero
+/// speed, where friction (a tanh over 1 mm/s) and the dead time (its sign
+/// smoothed over 0.04 A) are steepest, and the step treats both
+/// explicitly. The following error's RMS, peak and value at rest within
+/// 0.5 % of the reference, the reversal's spike within 1 % (measured: 3e-5,
+/// 4e-5, 6e-4 and 1e-5 at most).
+#[test]
+fn the_forcing_plant_step_follows_the_motions_as_rk4_does() {
+    use feedopt::budget::Budget;
+    use feedopt::drive::motion::{MotionKind, MotionSpec};
+    use feedopt::drive::servo::Control;
+    use feedopt::drive::simulate_motion;
+    let model = FeedDrive::paper().model().unwrap();
+    for kind in [MotionKind::Reversal, MotionKind::Move] {
+        let spec = MotionSpec::of(kind);
+        let mut base = CoupledScenario {
+            control: Control::Sampled,
+            dead_time_v: Some(6.2),
+            ..CoupledScenario::paper()
+        };
+        let run = |base: &CoupledScenario| {
+            simulate_motion(&model, &spec, base, &Budget::unlimited())
+                .unwrap()
+                .scores
+        };
+        let forcing = run(&base);
+        base.method = Method::Rk4 { step_s: 1e-6 };
+        let reference = run(&base);
+        let what = kind.as_str();
+        assert!(
+            rel(
+                forcing.following_error_rms_um,
+                reference.following_error_rms_um
+            ) < 0.005,
+            "{what}: RMS {} vs {}",
+            forcing.following_error_rms_um,
+            reference.following_error_rms_um
+        );
+        assert!(
+            rel(
+                forcing.following_error_max_um,
+                reference.following_error_max_um
+            ) < 0.005,
+            "{what}: peak {} vs {}",
+            forcing.following_error_max_um,
+            reference.following_error_max_um
+        );
+        assert!(
+            rel(forcing.final_error_um, reference.final_error_um) < 0.005,
+            "{what}: at rest {} vs {}",
+            forcing.final_error_um,
+            reference.final_error_um
+        );
+        if let (Some(a), Some(b)) = (forcing.reversal_spike_um, reference.reversal_spike_um) {
+            assert!(rel(a, b) < 0.01, "{what}: reversal spike {a} vs {b}");
+        }
+        assert_eq!(
+            forcing.reversal_spike_um.is_some(),
+            kind == MotionKind::Reversal
         );
     }
 }

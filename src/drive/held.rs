@@ -33,10 +33,16 @@
 //! one 10 x 16 and one 10 x 6 product instead of three 10 x 10 ones,
 //! evaluations that skip the linear part's arithmetic, and the meshing
 //! error's and the dead time's sines turned from the last evaluation's
-//! ([`Turning`]) instead of computed afresh. On the sampled paper run the
-//! forcing step is within 1e-7 of an RK4 reference in TE RMS and 0.6 % in every
-//! acceleration line below 1 kHz (tests/simulate.rs); the time of each is
-//! printed side by side by `cargo bench --bench servo` (README).
+//! ([`Turning`]) instead of computed afresh. Against RK4 inside each
+//! period (tests/simulate.rs, which assert issue 3's bounds: TE RMS 0.5 %,
+//! the mesh line 1 %, acceleration lines below 1 kHz 2 %) the forcing step
+//! measured 1e-7 in TE RMS and at most 0.6 % in the acceleration lines on
+//! the paper run, 1e-6 in TE RMS across helix, grade and feed, and 4e-5
+//! in the following error of the motions, the reversal included, where
+//! friction and the dead time's sign are steepest. The second-order
+//! argument above assumes a smooth forcing; at those crossings the
+//! accuracy rests on those tests. The time of each step is printed side
+//! by side by `cargo bench --bench servo` (README).
 
 use super::integrate::{PLANT, PLANT_STATES as P};
 use super::model::{Inputs, Physics, State};
@@ -161,7 +167,9 @@ impl DriveModel {
 
 /// ETD2 on the plant under a held voltage in forcing form, one forcing
 /// evaluation a step (see the module). Steps follow each other: the last
-/// step's evaluation is carried to the one that starts where it ended.
+/// step's evaluation is carried to the step that starts at its end time,
+/// which must start from the state it returned (as the time loop does);
+/// a step at any other time evaluates afresh.
 #[derive(Debug, Clone)]
 pub struct Etd2Held {
     pub step_s: f64,
@@ -201,7 +209,8 @@ impl Etd2Held {
 
     /// One step from (x, t) with the controller's held voltage `u`, the
     /// command's speed and angle at t being `reference` (the controller
-    /// has just read them).
+    /// has just read them; unused when the last step's evaluation is
+    /// carried).
     #[inline]
     pub fn step(
         &mut self,

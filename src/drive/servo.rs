@@ -281,7 +281,8 @@ impl PositionLoop {
 /// An encoder reading: the angle floored to whole counts, rad.
 #[inline]
 pub fn quantise(value: f64, quantum: f64) -> f64 {
-    // Not f64::floor: a libm call on x86-64's baseline (the same numbers).
+    // Not f64::floor: a libm call on x86-64's baseline (the same numbers,
+    // but for -0.0, which reads as +0.0).
     crate::numeric::floor(value / quantum) * quantum
 }
 

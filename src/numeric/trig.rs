@@ -1,6 +1,6 @@
 //! Sines and cosines for the simulation's inner loop: [`sin_cos`] of any
 //! angle, and [`Turning`] for an angle that moves a little between calls
-//! (a shaft's angle evaluated twice an integration step).
+//! (a shaft's angle, evaluated once an integration step).
 
 /// sin and cos together, for the simulation's inner loop (three calls per
 /// evaluation; libm's sincos was 28 % of a run in the profile).
@@ -69,9 +69,10 @@ pub const TURN_MAX_RAD: f64 = 0.25;
 /// The anchor stays fixed until it is renewed (no rotation compounds on
 /// the last), so the error is that of one [`sin_cos`] and one rotation,
 /// a few units in the last place, however many calls it serves (tested).
-/// A mesh angle at 50 mm/s moves about 1.4e-3 rad an evaluation, so one
-/// full evaluation serves about 180 calls; at the model's top speed one
-/// serves about 10.
+/// In the sampled paper run (one call a 62.5 us step) the mesh angle
+/// moves about 2.9e-3 rad a call at 50 mm/s, so one fresh evaluation
+/// serves about 85 calls, and the electrical angle about 25; at the
+/// model's top motor speed, about 7 and 2.
 ///
 /// Measured on the sampled 10 s paper run (cargo bench --bench servo):
 /// see the README's bench section for the step it is part of.

@@ -140,6 +140,10 @@ pub struct CoupledReport {
     pub dead_time_v: Option<f64>,
     pub friction_n: f64,
     pub step_us: f64,
+    /// Under sampled control, how the plant was stepped: `forcing` or
+    /// `dense` (absent under continuous control).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_step: Option<crate::drive::PlantStep>,
     pub record_hz: f64,
     pub window_start_s: f64,
     pub spectrum_resolution_hz: f64,
@@ -206,6 +210,8 @@ pub fn coupled_report(
         dead_time_v: scenario.dead_time_v,
         friction_n: scenario.friction_n,
         step_us: run.step_s * 1e6,
+        plant_step: (scenario.control == crate::drive::servo::Control::Sampled)
+            .then_some(scenario.plant_step),
         record_hz: run.record.rate_hz(),
         window_start_s: scores.window_start_s,
         spectrum_resolution_hz: scores.spectrum_resolution_hz,

@@ -77,11 +77,12 @@ pub struct ScenarioSpec {
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub position_loop: bool,
     /// Under sampled control, how the plant is stepped over each
-    /// current-loop period: `forcing` (ETD2 in forcing form, the default
-    /// of new work) or `dense` (the previous form: the same method with
-    /// three dense products a step; the two agree to the encoder's
-    /// quantisation). A sampled study stored before this field existed
-    /// ran, and reruns, `dense`.
+    /// current-loop period: `forcing` (ETD2 in forcing form with one
+    /// forcing evaluation a step, the default of new work) or `dense` (the
+    /// previous ETD2RK step: two evaluations and three dense products a
+    /// step). Both are second order; on the paper run they agree to 5e-7
+    /// in TE RMS. A sampled study stored before this field existed ran,
+    /// and reruns, `dense`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub plant_step: Option<PlantStep>,
 }

@@ -40,6 +40,12 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
     }
     let (json, text, record) = match args.scenario {
         Scenario::MotorStep => {
+            if args.plant_step.is_some() {
+                return Err(CliError::Usage(
+                    "--plant-step: the motor-step test runs the motor alone, not the drive's plant"
+                        .into(),
+                ));
+            }
             if args.model_json.is_some() {
                 return Err(CliError::Usage(
                     "--model-json: only the paper-coupled scenario has the drive's model".into(),
@@ -240,10 +246,18 @@ fn motion(
         drive.position.kv_per_s = kv;
     }
     let mut model = drive.model()?;
+    let control = args.control.unwrap_or(Control::Sampled);
+    if args.plant_step.is_some() && control != Control::Sampled {
+        return usage(
+            "--plant-step",
+            "the plant step is chosen under --control sampled",
+        );
+    }
     let base = CoupledScenario {
         mesh_error: !args.no_mesh_error,
         dead_time_v: args.dead_time_v.filter(|v| *v > 0.0),
-        control: args.control.unwrap_or(Control::Sampled),
+        control,
+        plant_step: args.plant_step.unwrap_or_default(),
         ..CoupledScenario::paper()
     };
     // Tuned for the drive that runs the motion: the speed PI on its own

@@ -68,7 +68,8 @@ pub struct SimulationRequest {
     #[serde(default)]
     pub control: Option<crate::drive::servo::Control>,
     /// Under sampled control, how the plant is stepped: `forcing` (the
-    /// default) or `dense` (the previous form of the same ETD2 step).
+    /// default, one forcing evaluation a step) or `dense` (the previous
+    /// ETD2RK step, two evaluations and three dense products a step).
     #[serde(default)]
     pub plant_step: Option<crate::drive::PlantStep>,
     /// Include down-sampled time series (at most 2000 points).
