@@ -627,7 +627,7 @@ fn the_sampled_plant_steps_match_a_fine_rk4_reference() {
 /// Across the design space's helix (12 deg has the deepest stiffness
 /// ripple, the forcing the step treats explicitly) and grades, at a slow
 /// and a fast feed: the forcing step within 0.5 % of the RK4 reference in
-/// TE RMS and 1 % in the mesh line, as on the paper gear (measured: 1e-6
+/// TE RMS and 1 % in the mesh line, as on the paper gear (measured: 1.6e-6
 /// and 1e-4 at most).
 #[test]
 fn the_forcing_plant_step_holds_across_helix_grade_and_feed() {

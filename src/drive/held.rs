@@ -37,7 +37,7 @@
 //! period (tests/simulate.rs, which assert issue 3's bounds: TE RMS 0.5 %,
 //! the mesh line 1 %, acceleration lines below 1 kHz 2 %) the forcing step
 //! measured 1e-7 in TE RMS and at most 0.6 % in the acceleration lines on
-//! the paper run, 1e-6 in TE RMS across helix, grade and feed, and 4e-5
+//! the paper run, 1.6e-6 in TE RMS across helix, grade and feed, and 4e-5
 //! in the following error of the motions, the reversal included, where
 //! friction and the dead time's sign are steepest. The second-order
 //! argument above assumes a smooth forcing; at those crossings the
