@@ -330,22 +330,21 @@ fn continuous_control_when_selected_is_the_default_to_the_byte() {
         "6.2",
         "--json",
     ];
+    let with = |extra: &[&'static str]| [&base[..], extra].concat();
     let default = strip(json_of(&base));
-    let mut explicit_args = base.to_vec();
-    explicit_args.extend(["--control", "continuous"]);
-    assert_eq!(default, strip(json_of(&explicit_args)));
-    let mut sampled_args = base.to_vec();
-    sampled_args.extend(["--control", "sampled"]);
-    let sampled = strip(json_of(&sampled_args));
+    assert_eq!(default, strip(json_of(&with(&["--control", "continuous"]))));
+    let sampled = strip(json_of(&with(&["--control", "sampled"])));
     assert_ne!(default, sampled);
     // Under sampled control the forcing plant step is the default, and
-    // the dense one a flag away: the same run to the encoder's counts.
-    let mut forcing_args = sampled_args.clone();
-    forcing_args.extend(["--plant-step", "forcing"]);
-    assert_eq!(sampled, strip(json_of(&forcing_args)));
-    let mut dense_args = sampled_args.clone();
-    dense_args.extend(["--plant-step", "dense"]);
-    let dense = strip(json_of(&dense_args));
+    // the dense one a flag away.
+    let forcing = with(&["--control", "sampled", "--plant-step", "forcing"]);
+    assert_eq!(sampled, strip(json_of(&forcing)));
+    let dense = strip(json_of(&with(&[
+        "--control",
+        "sampled",
+        "--plant-step",
+        "dense",
+    ])));
     assert_ne!(sampled, dense);
     assert_eq!(sampled["plant_step"], "forcing");
     assert_eq!(dense["plant_step"], "dense");

@@ -600,14 +600,12 @@ fn the_sampled_plant_steps_match_a_fine_rk4_reference() {
     let reference = score(&sc);
     let find = line_at;
     let mesh = forcing.characteristic.f_mesh_hz;
-    assert!(rel(forcing.te_rms_um, reference.te_rms_um) < 0.005);
+    // Both steps within issue 3's bounds of the reference, and of each other.
+    for step in [&forcing, &dense] {
+        assert!(rel(step.te_rms_um, reference.te_rms_um) < 0.005);
+        assert!(rel(find(&step.te_peaks, mesh), find(&reference.te_peaks, mesh)) < 0.01);
+    }
     assert!(rel(forcing.te_rms_um, dense.te_rms_um) < 1e-4);
-    assert!(
-        rel(
-            find(&forcing.te_peaks, mesh),
-            find(&reference.te_peaks, mesh)
-        ) < 0.01
-    );
     assert!(rel(find(&forcing.te_peaks, mesh), find(&dense.te_peaks, mesh)) < 1e-4);
     let mut worst: f64 = 0.0;
     for p in reference

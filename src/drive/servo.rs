@@ -393,12 +393,8 @@ pub struct Command {
 pub struct Digital {
     pub loops: ServoLoops,
     pub position: Option<PositionLoop>,
-    speed_every: usize,
-    position_every: usize,
-    /// Samples until the speed and the position loop run next (counted
-    /// down: `n % every` was an integer division a sample).
-    speed_due_in: usize,
-    position_due_in: usize,
+    speed_due: Every,
+    position_due: Every,
     speed_pi: DiscretePi,
     current_d: DiscretePi,
     current_q: DiscretePi,
@@ -418,6 +414,30 @@ pub struct Digital {
     applied: Dq,
     noise: Noise,
     pub samples: usize,
+}
+
+/// A loop that runs every `every`-th sample from the first: `n % every ==
+/// 0` for samples taken in turn, counted down (the modulo was an integer
+/// division a sample).
+#[derive(Debug, Clone, Copy)]
+struct Every {
+    every: usize,
+    due_in: usize,
+}
+
+impl Every {
+    fn new(every: usize) -> Self {
+        debug_assert!(every >= 1);
+        Self { every, due_in: 0 }
+    }
+
+    /// Whether the loop runs at this sample.
+    #[inline]
+    fn tick(&mut self) -> bool {
+        let due = self.due_in == 0;
+        self.due_in = if due { self.every } else { self.due_in } - 1;
+        due
+    }
 }
 
 /// The fixed numbers a [`Digital`] cascade is built from.
@@ -440,10 +460,8 @@ impl Digital {
         let (ns, np) = loops.ratios()?;
         let tc = 1.0 / loops.current_loop_hz;
         Ok(Self {
-            speed_every: ns,
-            position_every: np,
-            speed_due_in: 0,
-            position_due_in: 0,
+            speed_due: Every::new(ns),
+            position_due: Every::new(np),
             speed_pi: DiscretePi::new(plant.speed, ns as f64 * tc),
             current_d: DiscretePi::new(plant.current, tc),
             current_q: DiscretePi::new(plant.current, tc),
@@ -480,18 +498,8 @@ impl Digital {
     pub fn sample(&mut self, n: usize, m: &Measured, c: &Command) -> Dq {
         debug_assert_eq!(n, self.samples, "samples are taken in turn from 0");
         let encoder = quantise(m.motor_angle_rad, self.quantum_rad);
-        let position_due = self.position_due_in == 0;
-        self.position_due_in = if position_due {
-            self.position_every
-        } else {
-            self.position_due_in
-        } - 1;
-        let speed_due = self.speed_due_in == 0;
-        self.speed_due_in = if speed_due {
-            self.speed_every
-        } else {
-            self.speed_due_in
-        } - 1;
+        let position_due = self.position_due.tick();
+        let speed_due = self.speed_due.tick();
         if position_due {
             match &self.position {
                 Some(p) => {
@@ -543,6 +551,16 @@ impl Digital {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_loop_every_kth_sample_runs_where_n_mod_k_is_zero() {
+        for every in 1..6 {
+            let mut due = Every::new(every);
+            for n in 0..100 {
+                assert_eq!(due.tick(), n % every == 0, "every {every}, sample {n}");
+            }
+        }
+    }
 
     #[test]
     fn rates_must_divide_the_current_loop() {

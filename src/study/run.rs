@@ -366,8 +366,7 @@ fn apply_controller_keeping(
         ControllerSpace::Tune { tune: t, .. } => {
             let mut target = t.target().map_err(|e| format!("tuning target: {e}"))?;
             let on_drive = target.plant == PlantModel::Drive;
-            let mut built = None;
-            let tuned = if on_drive {
+            let (tuned, built) = if on_drive {
                 use crate::drive::frf::OperatingPoint;
                 let model = drive.model().map_err(|e| format!("accuracy grade: {e}"))?;
                 let op = OperatingPoint::at_feed(
@@ -376,13 +375,12 @@ fn apply_controller_keeping(
                     spec.scenario.friction_n,
                 );
                 let tuned = crate::tuning::tune_drive_within(&model, &op, control, &target, budget);
-                built = Some(model);
-                tuned
+                (tuned, Some(model))
             } else {
                 target.delay_s += control_delay_s(spec, drive);
-                tune_within(drive, &target, budget)
-            }
-            .map_err(|e| format!("tuning failed: {e}"))?;
+                (tune_within(drive, &target, budget), None)
+            };
+            let tuned = tuned.map_err(|e| format!("tuning failed: {e}"))?;
             drive.gains.speed_kp = tuned.kp;
             drive.gains.speed_ki = tuned.ki;
             drive.gains.current_kp = tuned.current_kp;
