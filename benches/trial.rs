@@ -12,7 +12,9 @@ use feedopt::drive::{
     score_coupled, score_coupled_baseline, simulate_coupled, CoupledScenario, FeedDrive,
 };
 use feedopt::store::Store;
-use feedopt::study::{evaluate_profiled, sample, Outcome, StudySpec};
+use feedopt::study::run::Phases;
+use feedopt::study::{evaluate_profiled, sample, Outcome, Params, StudySpec};
+use feedopt::tuning::drive_loop::Reuse;
 use feedopt::worker::runner;
 use std::time::Instant;
 
@@ -32,6 +34,10 @@ const SAMPLED_SPEC: &str = r#"{"name":"trial profile, sampled","scenario":{"dura
     "objectives":[{"metric":"te_rms_um","direction":"min"}],
     "sampler":{"kind":"lhs","trials":15,"seed":5}}"#;
 
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -44,10 +50,19 @@ const SAMPLED_DENSE_SPEC: &str = r#"{"name":"trial profile, sampled, dense plant
     "objectives":[{"metric":"te_rms_um","direction":"min"}],
     "sampler":{"kind":"lhs","trials":15,"seed":5}}"#;
 
+/// A grid over three helix angles and the six grades (the grade study of
+/// api/examples, 10 s): a tune made for one grade serves the other five.
+const GRID_SPEC: &str = r#"{"name":"trial profile, helix x grade grid","scenario":{"duration_s":10},
+    "gear":{"helix_deg":{"choices":[15,19.5283,25]},"grade":{"range":[4,9],"int":true}},
+    "controller":{"tune":{"ms":1.4}},
+    "objectives":[{"metric":"te_rms_um","direction":"min"}],
+    "sampler":{"kind":"grid","trials":18,"seed":1}}"#;
+
 fn main() {
     profile(&[(
         "one trial, paper-coupled 10 s, continuous, tuned on the rigid plant (M_s 1.4, 250 us)",
         SPEC,
+        Tunes::Reused,
     )]);
     // The two plant steps trial by trial, so that the machine's drift
     // falls on both.
@@ -55,18 +70,52 @@ fn main() {
         (
             "one trial, paper-coupled 10 s, sampled, tuned on the sampled drive (M_s 1.4)",
             SAMPLED_SPEC,
+            Tunes::Reused,
         ),
         (
             "the same, the plant stepped dense (before the forcing form)",
             SAMPLED_DENSE_SPEC,
+            // Its tune is the forcing trial's: made afresh, so that the
+            // two trials' totals compare.
+            Tunes::Fresh,
+        ),
+    ]);
+    // A tune found on the thread against every tune made afresh, trial by
+    // trial (means: a study pays for every trial).
+    profile(&[
+        (
+            "one trial of a helix x grade grid (3 x 6), sampled, tunes reused",
+            GRID_SPEC,
+            Tunes::Reused,
+        ),
+        (
+            "the same grid, every tune made afresh (before the reuse)",
+            GRID_SPEC,
+            Tunes::Fresh,
         ),
     ]);
     the_rest();
 }
 
-/// The phases of each study's trials, medians, the studies' trials taken
-/// in turn.
-fn profile(studies: &[(&str, &str)]) {
+/// Whether a trial may take a tune this thread already made for the same
+/// plant (the default) or makes each afresh.
+#[derive(Clone, Copy, PartialEq)]
+enum Tunes {
+    Reused,
+    Fresh,
+}
+
+/// Evaluate one trial with its tunes as asked.
+fn evaluate_with(tunes: Tunes, spec: &StudySpec, p: &Params) -> (Outcome, Phases) {
+    match tunes {
+        Tunes::Reused => evaluate_profiled(spec, p, &Budget::unlimited()),
+        Tunes::Fresh => Reuse::without(|| evaluate_profiled(spec, p, &Budget::unlimited())),
+    }
+}
+
+/// The phases of each study's trials, medians and means, the studies'
+/// trials taken in turn.
+fn profile(studies: &[(&str, &str, Tunes)]) {
     struct Laps {
         names: Vec<&'static str>,
         laps: Vec<Vec<f64>>,
@@ -76,13 +125,15 @@ fn profile(studies: &[(&str, &str)]) {
     }
     let specs: Vec<StudySpec> = studies
         .iter()
-        .map(|(_, json)| serde_json::from_str(json).expect("the bench's spec parses"))
+        .map(|(_, json, _)| serde_json::from_str(json).expect("the bench's spec parses"))
         .collect();
     let trials: Vec<_> = specs.iter().map(sample).collect();
-    // One trial each to warm the caches and the allocator, not counted.
+    // One trial each to warm the caches and the allocator, not counted
+    // (its tune not kept for the trials counted).
     for (spec, t) in specs.iter().zip(&trials) {
-        evaluate_profiled(spec, &t[0], &Budget::unlimited());
+        evaluate_with(Tunes::Fresh, spec, &t[0]);
     }
+    let (found_before, made_before) = Reuse::counts();
     let mut all: Vec<Laps> = specs
         .iter()
         .map(|_| Laps {
@@ -94,8 +145,10 @@ fn profile(studies: &[(&str, &str)]) {
         })
         .collect();
     for k in 0..trials[0].len() {
-        for ((spec, t), laps) in specs.iter().zip(&trials).zip(&mut all) {
-            let (outcome, phases) = evaluate_profiled(spec, &t[k], &Budget::unlimited());
+        for (((spec, t), laps), (_, _, tunes)) in
+            specs.iter().zip(&trials).zip(&mut all).zip(studies)
+        {
+            let (outcome, phases) = evaluate_with(*tunes, spec, &t[k]);
             let Outcome::Complete {
                 metrics,
                 artifacts,
@@ -119,13 +172,21 @@ fn profile(studies: &[(&str, &str)]) {
             laps.stored_bytes.push((m.len() + a.len()) as f64);
         }
     }
-    for ((label, _), laps) in studies.iter().zip(all) {
+    let (found, made) = Reuse::counts();
+    for ((label, _, _), laps) in studies.iter().zip(all) {
         let n = laps.walls.len();
+        let wall_mean = mean(&laps.walls);
         let wall = median(laps.walls);
-        println!("{label}, one core: {wall:.2} ms (median of {n}; goal <= 10 ms)");
+        println!(
+            "{label}, one core: {wall:.2} ms (median of {n}; mean {wall_mean:.2}; goal <= 10 ms)"
+        );
         for (name, v) in laps.names.iter().zip(laps.laps) {
+            let m = mean(&v);
             let ms = median(v);
-            println!("  {name:<50} {ms:>7.3} ms  {:>5.1} %", ms / wall * 100.0);
+            println!(
+                "  {name:<50} {ms:>7.3} ms  {:>5.1} %   mean {m:>7.3} ms",
+                ms / wall * 100.0
+            );
         }
         println!(
             "  {:<50} {:>7.3} ms  ({:.0} bytes of metrics and artifacts JSON)",
@@ -134,6 +195,11 @@ fn profile(studies: &[(&str, &str)]) {
             median(laps.stored_bytes)
         );
     }
+    println!(
+        "  tunes on the drive over the trials counted: {} found on the thread, {} made",
+        found - found_before,
+        made - made_before
+    );
 }
 
 /// The scores beside their first version, and the store's write.

@@ -57,6 +57,48 @@ fn same_spec_and_seed_give_identical_metrics_on_1_and_2_threads() {
     });
 }
 
+/// The designs of a helix x grade grid tuned on the drive: each helix's
+/// first trial makes its tune and the other grades find it on the thread,
+/// and every trial stores what it stores with every tune made afresh.
+#[test]
+fn a_grid_of_grades_tunes_once_per_helix_and_stores_the_fresh_results() {
+    use feedopt::tuning::drive_loop::Reuse;
+    let s: StudySpec = serde_json::from_str(
+        r#"{"name":"reuse","scenario":{"feed_mm_s":100,"revolutions":1},
+            "gear":{"helix_deg":{"choices":[15,25]},"grade":{"choices":[5,6,7]}},
+            "controller":{"tune":{"ms":1.4}},
+            "objectives":[{"metric":"te_rms_um","direction":"min"}],
+            "sampler":{"kind":"grid","trials":6,"seed":1}}"#,
+    )
+    .unwrap();
+    let complete = |o: Outcome| match o {
+        Outcome::Complete { metrics, .. } => serde_json::to_string(&metrics).unwrap(),
+        Outcome::Failed { error, .. } => panic!("{error}"),
+    };
+    let (found, made) = Reuse::counts();
+    let mut kps = Vec::new();
+    for params in sample(&s) {
+        let reused = complete(evaluate(&s, &params));
+        let fresh = complete(Reuse::without(|| evaluate(&s, &params)));
+        assert_eq!(reused, fresh, "{params:?}");
+        let metrics: Value = serde_json::from_str(&reused).unwrap();
+        kps.push((params["helix_deg"], metrics["speed_kp"].as_f64().unwrap()));
+    }
+    let (found, made) = (Reuse::counts().0 - found, Reuse::counts().1 - made);
+    assert_eq!(
+        (found, made),
+        (4, 2),
+        "one tune per helix, found for the other grades"
+    );
+    // The tunes differ between the helices (their mesh stiffness) and not
+    // between the grades of one.
+    for (h, kp) in &kps {
+        for (h2, kp2) in &kps {
+            assert_eq!(h == h2, kp == kp2, "helix {h} against {h2}");
+        }
+    }
+}
+
 #[test]
 fn a_failed_trial_is_recorded_and_the_study_completes() {
     let rt = runtime();

@@ -226,6 +226,12 @@ pub(super) fn with_target_current(model: &DriveModel, target: &TuneTarget) -> Dr
 /// Tune the speed PI on the drive's own speed loop about `op` under
 /// `control` (the target's plant is not read; its delay is extra to the
 /// drive's own). Stops when `budget` runs out.
+///
+/// A tune is a function of the plant's numbers and the target alone, so
+/// one already made on this thread for the same numbers, to the bit, is
+/// returned instead of made again ([`Reuse`]: the designs of a study that
+/// differ only where the linearised speed loop does not look, such as the
+/// accuracy grade, which moves only the meshing error, share one tune).
 pub fn tune_drive_within(
     model: &DriveModel,
     op: &OperatingPoint,
@@ -235,8 +241,110 @@ pub fn tune_drive_within(
 ) -> Result<TunedGains, TuneError> {
     target.validate()?;
     let model = with_target_current(model, target);
-    let plant = DriveLoop::new(&model, op, control, target.delay_s)?;
-    tune_plant_within(&plant, target, budget)
+    let plant = SpeedLoopPlant::new(&model, op, control);
+    let key = tune_key(&plant, &model, target);
+    if let Some(done) = REUSE.with(|r| r.borrow_mut().find(&key)) {
+        return done;
+    }
+    let tuned = DriveLoop::of_plant(&model, plant, target.delay_s)
+        .and_then(|plant| tune_plant_within(&plant, target, budget));
+    // An exhausted budget says nothing about the plant: not kept.
+    if !matches!(tuned, Err(TuneError::OutOfBudget(_))) {
+        REUSE.with(|r| r.borrow_mut().keep(key, tuned.clone()));
+    }
+    tuned
+}
+
+/// What a tune on the drive reads: the speed-loop plant's numbers
+/// ([`SpeedLoopPlant::fingerprint`]), what [`DriveLoop`] takes from the
+/// model beside it, and the target, as bits.
+fn tune_key(plant: &SpeedLoopPlant, model: &DriveModel, target: &TuneTarget) -> Vec<u64> {
+    let TuneTarget {
+        ms,
+        plant: plant_model,
+        delay_s,
+        setpoint_weight,
+        current_bandwidth_rad_s,
+    } = target;
+    let mut key = plant.fingerprint();
+    key.push(*plant_model as u64);
+    key.push(u64::from(current_bandwidth_rad_s.is_some()));
+    key.extend(
+        [
+            *ms,
+            *delay_s,
+            *setpoint_weight,
+            current_bandwidth_rad_s.unwrap_or(0.0),
+            model.drive.motor.torque_constant_n_m_per_a(),
+            model.control.current_q.kp,
+            model.control.current_q.ki,
+        ]
+        .map(f64::to_bits),
+    );
+    key
+}
+
+/// The tunes this thread made last, by key (at most [`Reuse::KEPT`],
+/// the oldest dropped first), and how often one was found.
+#[derive(Default)]
+pub struct Reuse {
+    kept: std::collections::VecDeque<(Vec<u64>, Result<TunedGains, TuneError>)>,
+    off: bool,
+    hits: usize,
+    misses: usize,
+}
+
+impl Reuse {
+    /// About 4 kB a tune (its key is some 400 numbers).
+    const KEPT: usize = 64;
+
+    fn find(&mut self, key: &[u64]) -> Option<Result<TunedGains, TuneError>> {
+        if self.off {
+            return None;
+        }
+        let found = self
+            .kept
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, t)| t.clone());
+        match found {
+            Some(_) => self.hits += 1,
+            None => self.misses += 1,
+        }
+        found
+    }
+
+    fn keep(&mut self, key: Vec<u64>, tuned: Result<TunedGains, TuneError>) {
+        if self.off {
+            return;
+        }
+        if self.kept.len() == Self::KEPT {
+            self.kept.pop_front();
+        }
+        self.kept.push_back((key, tuned));
+    }
+
+    /// This thread's (tunes found, tunes made) since it started.
+    pub fn counts() -> (usize, usize) {
+        REUSE.with(|r| {
+            let r = r.borrow();
+            (r.hits, r.misses)
+        })
+    }
+
+    /// Run `f` with every tune on this thread made afresh (the bench's
+    /// baseline, and the tests' reference).
+    #[doc(hidden)]
+    pub fn without<R>(f: impl FnOnce() -> R) -> R {
+        let was = REUSE.with(|r| std::mem::replace(&mut r.borrow_mut().off, true));
+        let out = f();
+        REUSE.with(|r| r.borrow_mut().off = was);
+        out
+    }
+}
+
+thread_local! {
+    static REUSE: std::cell::RefCell<Reuse> = std::cell::RefCell::new(Reuse::default());
 }
 
 /// The margins of given speed gains on the drive's own speed loop.
@@ -249,4 +357,81 @@ pub fn analyse_on_drive(
 ) -> Result<super::Margins, TuneError> {
     let plant = DriveLoop::new(model, op, control, 0.0)?;
     Ok(super::margins::analyse_loop(&plant, kp, ki, 1.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::drive::FeedDrive;
+    use crate::gear::GearDesign;
+
+    /// The paper drive on its rack at `grade` and `helix_deg`, tuned for
+    /// M_s 1.4 about 50 mm/s under sampled control, with this thread's
+    /// (found, made) counts moved by the call.
+    fn tune(grade: u32, helix_deg: f64, ms: f64) -> (TunedGains, (usize, usize)) {
+        let mut spec = GearDesign::paper_rack().spec();
+        spec.helix_deg = helix_deg;
+        let mut drive = FeedDrive::with_gear(GearDesign::new(&spec).unwrap());
+        drive.grade = grade;
+        let model = drive.model().unwrap();
+        let op = OperatingPoint::at_feed(&model, DEFAULT_FEED_M_S, DEFAULT_FRICTION_N);
+        let target = TuneTarget {
+            ms,
+            plant: crate::tuning::PlantModel::Drive,
+            ..TuneTarget::default()
+        };
+        let before = Reuse::counts();
+        let tuned = tune_drive_within(&model, &op, Control::Sampled, &target, &Budget::unlimited())
+            .unwrap();
+        let after = Reuse::counts();
+        (tuned, (after.0 - before.0, after.1 - before.1))
+    }
+
+    #[test]
+    fn a_tune_is_reused_only_for_the_same_plant_and_target_and_is_the_fresh_one_to_the_bit() {
+        // Each test runs on its own thread: the counts start here.
+        let (first, made) = tune(6, 19.5283, 1.4);
+        assert_eq!(made, (0, 1));
+        // The grade moves only the meshing error, which the linearised
+        // speed loop does not see: the same tune, found.
+        let (other_grade, found) = tune(9, 19.5283, 1.4);
+        assert_eq!(found, (1, 0));
+        // (Debug prints each number to round trip, NaN included, which
+        // PartialEq would not equate.)
+        let bits = |t: &TunedGains| format!("{t:?}");
+        assert_eq!(bits(&other_grade), bits(&first));
+        let fresh = Reuse::without(|| tune(9, 19.5283, 1.4));
+        assert_eq!(fresh.1, (0, 0), "no lookup with reuse off");
+        assert_eq!(
+            bits(&fresh.0),
+            bits(&first),
+            "a found tune is the fresh one, to the bit"
+        );
+        // Another helix (another mean mesh stiffness) or another M_s: made.
+        let (other_helix, made) = tune(6, 25.0, 1.4);
+        assert_eq!(made, (0, 1));
+        assert_ne!(other_helix.ki, first.ki);
+        let (other_ms, made) = tune(6, 19.5283, 2.0);
+        assert_eq!(made, (0, 1));
+        assert!(other_ms.ki > first.ki, "a looser bound allows more k_i");
+    }
+
+    #[test]
+    fn the_fingerprint_sees_the_feed_and_the_loop_rates() {
+        let model = FeedDrive::paper_rack().model().unwrap();
+        let at = |feed_m_s: f64, model: &DriveModel| {
+            let op = OperatingPoint::at_feed(model, feed_m_s, DEFAULT_FRICTION_N);
+            SpeedLoopPlant::new(model, &op, Control::Sampled).fingerprint()
+        };
+        let base = at(0.05, &model);
+        assert_eq!(base, at(0.05, &model));
+        assert_ne!(
+            base,
+            at(0.001, &model),
+            "the friction's slope moves with the feed"
+        );
+        let mut slower = model.clone();
+        slower.drive.servo.speed_loop_hz /= 2.0;
+        assert_ne!(base, at(0.05, &slower));
+    }
 }

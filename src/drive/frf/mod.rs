@@ -259,6 +259,74 @@ impl Linearised {
         }
     }
 
+    /// Every field, destructured so that a field added to any of these
+    /// structs fails to compile here until it is pushed too. The
+    /// resolvent is left out: it is computed from `plant.a` alone.
+    fn push_bits(&self, out: &mut Vec<u64>) {
+        let Linearised {
+            plant,
+            resolvent: _,
+            dense,
+            controller,
+            position,
+        } = self;
+        let LinearisedPlant {
+            a,
+            b_ud,
+            b_uq,
+            b_force,
+            carriage,
+        } = plant;
+        let Controller {
+            control,
+            current_period_s,
+            speed_period_s,
+            position_period_s,
+            filter_pole,
+            speed,
+            current_d,
+            current_q,
+        } = controller;
+        let PositionGains {
+            kv_per_s,
+            velocity_ff,
+            acceleration_ff,
+            rad_per_m,
+            accel_current_a_s2,
+            feedback_row,
+        } = position;
+        out.push(u64::from(*dense));
+        out.push(match control {
+            Control::Continuous => 0,
+            Control::Sampled => 1,
+        });
+        let numbers = a
+            .iter()
+            .chain(b_ud.iter())
+            .chain(b_uq.iter())
+            .chain(b_force.iter())
+            .chain(carriage.iter())
+            .chain(feedback_row.iter())
+            .chain([
+                current_period_s,
+                speed_period_s,
+                position_period_s,
+                filter_pole,
+                &speed.0,
+                &speed.1,
+                &current_d.0,
+                &current_d.1,
+                &current_q.0,
+                &current_q.1,
+                kv_per_s,
+                velocity_ff,
+                acceleration_ff,
+                rad_per_m,
+                accel_current_a_s2,
+            ]);
+        out.extend(numbers.map(|v| v.to_bits()));
+    }
+
     /// The system M z = rhs at w with the loops up to `outermost` closed
     /// (the outer ones' outputs are inputs: their rows read z_s = rhs_s).
     /// Each controller row reads z_s + sum_j c_j z_j = rhs_s.
@@ -475,6 +543,15 @@ impl SpeedLoopPlant {
     pub fn with_dense_solve(mut self) -> Self {
         self.lin.dense = true;
         self
+    }
+
+    /// Every number this plant's responses are computed from, as bits in
+    /// a fixed order: two plants with equal fingerprints answer every
+    /// frequency with the same bits (the tuner reuses a tune on that).
+    pub fn fingerprint(&self) -> Vec<u64> {
+        let mut out = Vec::with_capacity(STATES * (STATES + 6) + 16);
+        self.lin.push_bits(&mut out);
+        out
     }
 
     /// g(j w): the loop at unit proportional gain, w in rad/s.
