@@ -6,6 +6,7 @@
 //! Run: cargo bench --bench tune
 
 use feedopt::drive::FeedDrive;
+use feedopt::tuning::drive_loop::Reuse;
 use feedopt::tuning::{tune, PlantModel, TuneTarget};
 use std::time::Instant;
 
@@ -25,8 +26,9 @@ fn main() {
             for _ in 0..21 {
                 let t0 = Instant::now();
                 // The drive plant at the paper's 50 mm/s, sampled (the
-                // default point of `feedopt tune --plant drive`).
-                let t = tune(&drive, &target).expect("tunable");
+                // default point of `feedopt tune --plant drive`), each
+                // tune made afresh (not found on the thread).
+                let t = Reuse::without(|| tune(&drive, &target)).expect("tunable");
                 walls.push(t0.elapsed().as_secs_f64() * 1e3);
                 last = Some(t);
             }
@@ -45,6 +47,19 @@ fn main() {
                 t.iterations,
                 t.qp_solves
             );
+            if plant == PlantModel::Drive {
+                // The same tune found on the thread (its model and plant
+                // still built: what a trial of another grade pays).
+                tune(&drive, &target).expect("tunable");
+                let mut found = Vec::new();
+                for _ in 0..21 {
+                    let t0 = Instant::now();
+                    tune(&drive, &target).expect("tunable");
+                    found.push(t0.elapsed().as_secs_f64() * 1e3);
+                }
+                found.sort_by(|a, b| a.total_cmp(b));
+                println!("  the same tune found on the thread: {:.2} ms", found[10]);
+            }
         }
     }
 }

@@ -410,10 +410,16 @@ pub fn symmetric_eigen(
 }
 
 /// Root of g between a and b (a sign change), bisected `steps` times in
-/// log frequency (a, b > 0).
+/// log frequency (a, b > 0). A step that leaves the bracket as it was
+/// (down to adjacent doubles, its midpoint is one of its ends) leaves it
+/// so at every later step, since a step is a function of the bracket
+/// alone: the search stops there with the answer all `steps` would give
+/// (about 50 evaluations instead of 80 for a bracket a few per cent wide,
+/// each a frequency-response solve in the tuner's margins).
 pub fn bisect_log(g: impl Fn(f64) -> f64, mut a: f64, mut b: f64, steps: usize) -> f64 {
     let mut ga = g(a);
     for _ in 0..steps {
+        let (a0, b0) = (a, b);
         let mid = (a * b).sqrt();
         let gm = g(mid);
         if ga * gm <= 0.0 {
@@ -421,6 +427,9 @@ pub fn bisect_log(g: impl Fn(f64) -> f64, mut a: f64, mut b: f64, steps: usize) 
         } else {
             a = mid;
             ga = gm;
+        }
+        if a == a0 && b == b0 {
+            break;
         }
     }
     (a * b).sqrt()
@@ -456,6 +465,75 @@ pub fn golden_max_log(f: impl Fn(f64) -> f64, a: f64, b: f64, steps: usize) -> (
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The bisection as it was, every step taken.
+    fn bisect_log_every_step(g: impl Fn(f64) -> f64, mut a: f64, mut b: f64, steps: usize) -> f64 {
+        let mut ga = g(a);
+        for _ in 0..steps {
+            let mid = (a * b).sqrt();
+            let gm = g(mid);
+            if ga * gm <= 0.0 {
+                b = mid;
+            } else {
+                a = mid;
+                ga = gm;
+            }
+        }
+        (a * b).sqrt()
+    }
+
+    #[test]
+    fn bisection_stopped_at_its_fixed_point_gives_every_steps_answer_to_the_bit() {
+        use std::cell::Cell;
+        let calls = Cell::new(0usize);
+        let mut saved = 0;
+        // Roots inside, at an end (g = 0 there) and brackets from a few
+        // ulps to a decade wide, for several step counts.
+        for (k, root) in [1.0, 3.7, 29.306481750569, 1e4, 2.5e-3]
+            .into_iter()
+            .enumerate()
+        {
+            for width in [1.0 + 4.0 * f64::EPSILON, 1.0001, 1.02, 10.0] {
+                for (a, b) in [
+                    (root / width, root * width),
+                    (root, root * width),
+                    (root / width, root),
+                ] {
+                    for steps in [0, 1, 20, 60, 80, 200] {
+                        let g = |w: f64| {
+                            calls.set(calls.get() + 1);
+                            (w / root).ln() * (1.0 + k as f64)
+                        };
+                        let want = bisect_log_every_step(g, a, b, steps);
+                        let before = calls.get();
+                        let got = bisect_log(g, a, b, steps);
+                        let used = calls.get() - before;
+                        assert_eq!(
+                            got.to_bits(),
+                            want.to_bits(),
+                            "root {root} [{a}, {b}] {steps} steps"
+                        );
+                        assert!(used <= steps + 1);
+                        saved += steps + 1 - used;
+                    }
+                }
+            }
+        }
+        assert!(saved > 0, "the fixed point is reached within 200 steps");
+        // A bracket 2 % wide is at its fixed point in about 50 steps.
+        let before = calls.get();
+        bisect_log(
+            |w| {
+                calls.set(calls.get() + 1);
+                w - 100.0
+            },
+            99.0,
+            101.0,
+            80,
+        );
+        let used = calls.get() - before;
+        assert!((45..=60).contains(&used), "{used} evaluations");
+    }
 
     #[test]
     fn gauss_legendre_is_exact_for_degree_2n_minus_1() {
