@@ -7,6 +7,7 @@
 //! nothing. Run: cargo bench --bench trial
 
 use feedopt::budget::Budget;
+use feedopt::drive::params::without_kept_curves;
 use feedopt::drive::score::same_fit;
 use feedopt::drive::{
     score_coupled, score_coupled_baseline, simulate_coupled, CoupledScenario, FeedDrive,
@@ -84,12 +85,12 @@ fn main() {
     // trial (means: a study pays for every trial).
     profile(&[
         (
-            "one trial of a helix x grade grid (3 x 6), sampled, tunes reused",
+            "one trial of a helix x grade grid (3 x 6), sampled, tunes and curves reused",
             GRID_SPEC,
             Tunes::Reused,
         ),
         (
-            "the same grid, every tune made afresh (before the reuse)",
+            "the same grid, every tune and stiffness curve made afresh (before the reuse)",
             GRID_SPEC,
             Tunes::Fresh,
         ),
@@ -97,8 +98,9 @@ fn main() {
     the_rest();
 }
 
-/// Whether a trial may take a tune this thread already made for the same
-/// plant (the default) or makes each afresh.
+/// Whether a trial may take a tune (and a stiffness curve) this thread
+/// already made for the same plant (gear), the default, or makes each
+/// afresh.
 #[derive(Clone, Copy, PartialEq)]
 enum Tunes {
     Reused,
@@ -109,7 +111,9 @@ enum Tunes {
 fn evaluate_with(tunes: Tunes, spec: &StudySpec, p: &Params) -> (Outcome, Phases) {
     match tunes {
         Tunes::Reused => evaluate_profiled(spec, p, &Budget::unlimited()),
-        Tunes::Fresh => Reuse::without(|| evaluate_profiled(spec, p, &Budget::unlimited())),
+        Tunes::Fresh => Reuse::without(|| {
+            without_kept_curves(|| evaluate_profiled(spec, p, &Budget::unlimited()))
+        }),
     }
 }
 

@@ -104,6 +104,49 @@ pub(crate) struct Constants {
     pub phase_per_rad: f64,
 }
 
+/// The stiffness curves this thread built last (at most
+/// [`CURVES_KEPT`], the oldest dropped first), by gear and slicing.
+type Built = (GearDesign, usize, usize, StiffnessCurve);
+const CURVES_KEPT: usize = 8;
+
+thread_local! {
+    static CURVES: std::cell::RefCell<std::collections::VecDeque<Built>> =
+        const { std::cell::RefCell::new(std::collections::VecDeque::new()) };
+    static CURVES_OFF: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Run `f` with every stiffness curve on this thread built afresh (the
+/// trial bench's baseline).
+#[doc(hidden)]
+pub fn without_kept_curves<R>(f: impl FnOnce() -> R) -> R {
+    let was = CURVES_OFF.with(|off| off.replace(true));
+    let out = f();
+    CURVES_OFF.with(|off| off.set(was));
+    out
+}
+
+/// The mesh stiffness curve of `gear` sliced so, the one this thread
+/// last built for an equal gear and slicing when there is one (the same
+/// numbers: the curve reads nothing else).
+pub fn stiffness_curve(gear: &GearDesign, slices: usize, positions: usize) -> StiffnessCurve {
+    if CURVES_OFF.with(|off| off.get()) {
+        return MeshStiffness::new(gear).curve(slices, positions);
+    }
+    let same = |b: &Built| b.0 == *gear && b.1 == slices && b.2 == positions;
+    if let Some(found) = CURVES.with(|c| c.borrow().iter().find(|b| same(b)).map(|b| b.3.clone())) {
+        return found;
+    }
+    let curve = MeshStiffness::new(gear).curve(slices, positions);
+    CURVES.with(|c| {
+        let mut c = c.borrow_mut();
+        if c.len() == CURVES_KEPT {
+            c.pop_front();
+        }
+        c.push_back((gear.clone(), slices, positions, curve.clone()));
+    });
+    curve
+}
+
 impl FeedDrive {
     /// Tables 1, 3 and 4 of the paper: the `paper` gear reading (mate a
     /// 30-tooth gear, the mesh the paper simulates), grade 6.
@@ -133,8 +176,13 @@ impl FeedDrive {
     }
 
     /// Derive the stiffness curve, mesh damping, meshing error and controller.
+    ///
+    /// The stiffness curve is a function of the gear and its slicing alone:
+    /// one this thread built for the same ones is taken instead of built
+    /// again (about 1 ms; a study's trials of one gear, its grades or its
+    /// controllers, build it once). See [`stiffness_curve`].
     pub fn model(&self) -> Result<DriveModel, AccuracyError> {
-        self.model_with_curve(MeshStiffness::new(&self.gear).curve(self.slices, self.positions))
+        self.model_with_curve(stiffness_curve(&self.gear, self.slices, self.positions))
     }
 
     /// [`Self::model`] with the stiffness curve of `built` when it was
@@ -236,6 +284,38 @@ mod tests {
         let from_other = other.model_reusing(d.model().unwrap()).unwrap();
         assert_eq!(from_other.curve, other.model().unwrap().curve);
         assert_ne!(from_other.curve, fresh.curve);
+    }
+
+    /// A curve found on the thread is the one built afresh, to the bit, and
+    /// only an equal gear and slicing find it.
+    #[test]
+    fn a_curve_found_on_the_thread_is_the_fresh_one() {
+        let fresh = |d: &FeedDrive| MeshStiffness::new(&d.gear).curve(d.slices, d.positions);
+        let d = FeedDrive::paper();
+        let first = d.model().unwrap().curve;
+        assert_eq!(first, fresh(&d));
+        let mut graded = d.clone();
+        graded.grade = 9;
+        assert_eq!(graded.model().unwrap().curve, fresh(&d));
+        let mut finer = d.clone();
+        finer.slices = 20;
+        let coarse = finer.model().unwrap().curve;
+        assert_eq!(coarse, fresh(&finer));
+        assert_ne!(coarse, first);
+        let mut spec = d.gear.spec();
+        spec.helix_deg = 25.0;
+        let other = FeedDrive::with_gear(GearDesign::new(&spec).unwrap());
+        assert_eq!(other.model().unwrap().curve, fresh(&other));
+        assert_ne!(other.model().unwrap().curve, first);
+        // Past the curves kept, the oldest is built again: the same numbers.
+        for teeth in 20..(20 + CURVES_KEPT as u32) {
+            let mut spec = d.gear.spec();
+            spec.teeth = teeth;
+            FeedDrive::with_gear(GearDesign::new(&spec).unwrap())
+                .model()
+                .unwrap();
+        }
+        assert_eq!(d.model().unwrap().curve, first);
     }
 
     #[test]
