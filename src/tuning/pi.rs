@@ -211,22 +211,24 @@ pub(super) fn tune_plant_within(
             // every iterate is feasible on the full grid.
             let (kp0, ki0) = (y[0] * kp_scale, y[1] * ki_scale);
             let threshold = 1.0 + ACTIVE_FRACTION * (target.ms - 1.0);
+            // Which grid points are rows (the grid's frequencies are
+            // distinct), beside the rows in the order they entered.
+            let mut is_row: Vec<bool> = grid
+                .iter()
+                .map(|p| p.sensitivity(kp0, ki0) >= threshold)
+                .collect();
             let mut active: Vec<Point> = grid
                 .iter()
-                .copied()
-                .filter(|p| p.sensitivity(kp0, ki0) >= threshold)
+                .zip(&is_row)
+                .filter_map(|(p, &row)| row.then_some(*p))
                 .collect();
             let next = loop {
                 budget.check()?;
                 let next = qp_step(&active, y, kp_scale, ki_scale, target.ms)?;
                 qp_solves += 1;
                 let (kp1, ki1) = (next[0] * kp_scale, next[1] * ki_scale);
-                let violated: Vec<Point> = grid
-                    .iter()
-                    .copied()
-                    .filter(|p| {
-                        p.sensitivity(kp1, ki1) > target.ms && !active.iter().any(|a| a.w == p.w)
-                    })
+                let violated: Vec<usize> = (0..grid.len())
+                    .filter(|&i| !is_row[i] && grid[i].sensitivity(kp1, ki1) > target.ms)
                     .collect();
                 if violated.is_empty() {
                     // The subset's feasible set is not the convex inner
@@ -237,9 +239,13 @@ pub(super) fn tune_plant_within(
                         break next;
                     }
                     active = grid.clone();
+                    is_row.fill(true);
                     continue;
                 }
-                active.extend(violated);
+                for i in violated {
+                    is_row[i] = true;
+                    active.push(grid[i]);
+                }
             };
             iterations += 1;
             let step = ((next[0] - y[0]).powi(2) + (next[1] - y[1]).powi(2)).sqrt();
