@@ -5,6 +5,7 @@
 //! on, beside them in the same run. Prints figures; asserts nothing.
 //! Run: cargo bench --bench tune
 
+use feedopt::drive::params::without_kept_curves;
 use feedopt::drive::FeedDrive;
 use feedopt::tuning::drive_loop::Reuse;
 use feedopt::tuning::{tune, PlantModel, TuneTarget};
@@ -28,7 +29,8 @@ fn main() {
                 // The drive plant at the paper's 50 mm/s, sampled (the
                 // default point of `feedopt tune --plant drive`), each
                 // tune made afresh (not found on the thread).
-                let t = Reuse::without(|| tune(&drive, &target)).expect("tunable");
+                let t = Reuse::without(|| without_kept_curves(|| tune(&drive, &target)))
+                    .expect("tunable");
                 walls.push(t0.elapsed().as_secs_f64() * 1e3);
                 last = Some(t);
             }

@@ -104,37 +104,58 @@ pub(crate) struct Constants {
     pub phase_per_rad: f64,
 }
 
-/// The stiffness curves this thread built last (at most
-/// [`CURVES_KEPT`], the oldest dropped first), by gear and slicing.
-type Built = (GearDesign, usize, usize, StiffnessCurve);
+/// A stiffness curve this thread built, and what it was built from.
+struct Built {
+    gear: GearDesign,
+    slices: usize,
+    positions: usize,
+    curve: StiffnessCurve,
+}
+
+/// How many curves a thread keeps (the oldest built dropped first; a
+/// curve is 256 numbers).
 const CURVES_KEPT: usize = 8;
 
 thread_local! {
+    /// The curves this thread built last.
     static CURVES: std::cell::RefCell<std::collections::VecDeque<Built>> =
         const { std::cell::RefCell::new(std::collections::VecDeque::new()) };
     static CURVES_OFF: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    /// Curves found on this thread, for the tests.
+    static CURVES_FOUND: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
 }
 
 /// Run `f` with every stiffness curve on this thread built afresh (the
 /// trial bench's baseline).
 #[doc(hidden)]
 pub fn without_kept_curves<R>(f: impl FnOnce() -> R) -> R {
-    let was = CURVES_OFF.with(|off| off.replace(true));
-    let out = f();
-    CURVES_OFF.with(|off| off.set(was));
-    out
+    /// Puts the switch back however `f` ends (a panic included).
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            CURVES_OFF.with(|off| off.set(self.0));
+        }
+    }
+    let _restore = Restore(CURVES_OFF.with(|off| off.replace(true)));
+    f()
 }
 
 /// The mesh stiffness curve of `gear` sliced so, the one this thread
 /// last built for an equal gear and slicing when there is one (the same
 /// numbers: the curve reads nothing else).
-pub fn stiffness_curve(gear: &GearDesign, slices: usize, positions: usize) -> StiffnessCurve {
+pub(crate) fn stiffness_curve(
+    gear: &GearDesign,
+    slices: usize,
+    positions: usize,
+) -> StiffnessCurve {
     if CURVES_OFF.with(|off| off.get()) {
         return MeshStiffness::new(gear).curve(slices, positions);
     }
-    let same = |b: &Built| b.0 == *gear && b.1 == slices && b.2 == positions;
-    if let Some(found) = CURVES.with(|c| c.borrow().iter().find(|b| same(b)).map(|b| b.3.clone())) {
-        return found;
+    let same = |b: &Built| b.gear == *gear && b.slices == slices && b.positions == positions;
+    let found = CURVES.with(|c| c.borrow().iter().find(|b| same(b)).map(|b| b.curve.clone()));
+    if let Some(curve) = found {
+        CURVES_FOUND.with(|n| n.set(n.get() + 1));
+        return curve;
     }
     let curve = MeshStiffness::new(gear).curve(slices, positions);
     CURVES.with(|c| {
@@ -142,7 +163,12 @@ pub fn stiffness_curve(gear: &GearDesign, slices: usize, positions: usize) -> St
         if c.len() == CURVES_KEPT {
             c.pop_front();
         }
-        c.push_back((gear.clone(), slices, positions, curve.clone()));
+        c.push_back(Built {
+            gear: gear.clone(),
+            slices,
+            positions,
+            curve: curve.clone(),
+        });
     });
     curve
 }
@@ -180,7 +206,7 @@ impl FeedDrive {
     /// The stiffness curve is a function of the gear and its slicing alone:
     /// one this thread built for the same ones is taken instead of built
     /// again (about 1 ms; a study's trials of one gear, its grades or its
-    /// controllers, build it once). See [`stiffness_curve`].
+    /// controllers, build it once).
     pub fn model(&self) -> Result<DriveModel, AccuracyError> {
         self.model_with_curve(stiffness_curve(&self.gear, self.slices, self.positions))
     }
@@ -291,31 +317,47 @@ mod tests {
     #[test]
     fn a_curve_found_on_the_thread_is_the_fresh_one() {
         let fresh = |d: &FeedDrive| MeshStiffness::new(&d.gear).curve(d.slices, d.positions);
+        // The model's curve, and how many curves its build found (each
+        // test has its own thread).
+        let build = |d: &FeedDrive| {
+            let before = CURVES_FOUND.with(|n| n.get());
+            let curve = d.model().unwrap().curve;
+            (curve, CURVES_FOUND.with(|n| n.get()) - before)
+        };
         let d = FeedDrive::paper();
-        let first = d.model().unwrap().curve;
-        assert_eq!(first, fresh(&d));
+        let (first, found) = build(&d);
+        assert_eq!((&first, found), (&fresh(&d), 0));
         let mut graded = d.clone();
         graded.grade = 9;
-        assert_eq!(graded.model().unwrap().curve, fresh(&d));
+        let (curve, found) = build(&graded);
+        assert_eq!((&curve, found), (&first, 1), "another grade finds it");
         let mut finer = d.clone();
         finer.slices = 20;
-        let coarse = finer.model().unwrap().curve;
-        assert_eq!(coarse, fresh(&finer));
+        let (coarse, found) = build(&finer);
+        assert_eq!(
+            (&coarse, found),
+            (&fresh(&finer), 0),
+            "another slicing builds its own"
+        );
         assert_ne!(coarse, first);
         let mut spec = d.gear.spec();
         spec.helix_deg = 25.0;
         let other = FeedDrive::with_gear(GearDesign::new(&spec).unwrap());
-        assert_eq!(other.model().unwrap().curve, fresh(&other));
-        assert_ne!(other.model().unwrap().curve, first);
+        let (curve, found) = build(&other);
+        assert_eq!(
+            (&curve, found),
+            (&fresh(&other), 0),
+            "another helix builds its own"
+        );
+        assert_ne!(curve, first);
         // Past the curves kept, the oldest is built again: the same numbers.
         for teeth in 20..(20 + CURVES_KEPT as u32) {
             let mut spec = d.gear.spec();
             spec.teeth = teeth;
-            FeedDrive::with_gear(GearDesign::new(&spec).unwrap())
-                .model()
-                .unwrap();
+            build(&FeedDrive::with_gear(GearDesign::new(&spec).unwrap()));
         }
-        assert_eq!(d.model().unwrap().curve, first);
+        let (curve, found) = build(&d);
+        assert_eq!((&curve, found), (&first, 0), "built again once dropped");
     }
 
     #[test]

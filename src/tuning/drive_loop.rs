@@ -227,11 +227,16 @@ pub(super) fn with_target_current(model: &DriveModel, target: &TuneTarget) -> Dr
 /// `control` (the target's plant is not read; its delay is extra to the
 /// drive's own). Stops when `budget` runs out.
 ///
-/// A tune is a function of the plant's numbers and the target alone, so
-/// one already made on this thread for the same numbers, to the bit, is
-/// returned instead of made again ([`Reuse`]: the designs of a study that
-/// differ only where the linearised speed loop does not look, such as the
-/// accuracy grade, which moves only the meshing error, share one tune).
+/// A tune is a function of the linearised drive's numbers and the target
+/// alone, so one already made on this thread for the same numbers, to the
+/// bit, is returned instead of made again ([`Reuse`]). The key holds every
+/// number of the linearised drive, the position loop's too (which the
+/// speed loop does not read: a safe excess), so designs that differ only
+/// where the linearisation does not look share one tune: the accuracy
+/// grade, which moves only the meshing error, is the one a study varies.
+/// A failed tune is kept as well (its failure is as deterministic), an
+/// exhausted budget not; a kept tune is returned only while the budget
+/// lasts.
 pub fn tune_drive_within(
     model: &DriveModel,
     op: &OperatingPoint,
@@ -244,6 +249,7 @@ pub fn tune_drive_within(
     let plant = SpeedLoopPlant::new(&model, op, control);
     let key = tune_key(&plant, &model, target);
     if let Some(done) = REUSE.with(|r| r.borrow_mut().find(&key)) {
+        budget.check()?;
         return done;
     }
     let tuned = DriveLoop::of_plant(&model, plant, target.delay_s)
@@ -284,8 +290,11 @@ fn tune_key(plant: &SpeedLoopPlant, model: &DriveModel, target: &TuneTarget) -> 
     key
 }
 
-/// The tunes this thread made last, by key (at most [`Reuse::KEPT`],
-/// the oldest dropped first), and how often one was found.
+/// The tunes (and failures) this thread made last, by key: at most 64,
+/// the oldest made dropped first. A key is about 260 numbers (2 kB); a tune
+/// keeps its k_i history, at most 20 passes of 300 iterations, so an entry
+/// is at most about 50 kB and this thread's at most about 3 MB (measured
+/// tunes keep a history of 10 to 30 numbers).
 #[derive(Default)]
 pub struct Reuse {
     kept: std::collections::VecDeque<(Vec<u64>, Result<TunedGains, TuneError>)>,
@@ -295,7 +304,6 @@ pub struct Reuse {
 }
 
 impl Reuse {
-    /// About 4 kB a tune (its key is some 400 numbers).
     const KEPT: usize = 64;
 
     fn find(&mut self, key: &[u64]) -> Option<Result<TunedGains, TuneError>> {
@@ -324,7 +332,8 @@ impl Reuse {
         self.kept.push_back((key, tuned));
     }
 
-    /// This thread's (tunes found, tunes made) since it started.
+    /// This thread's lookups since it started, while reuse was on: (those
+    /// that found a tune, those that did not and so made one).
     pub fn counts() -> (usize, usize) {
         REUSE.with(|r| {
             let r = r.borrow();
@@ -336,10 +345,16 @@ impl Reuse {
     /// baseline, and the tests' reference).
     #[doc(hidden)]
     pub fn without<R>(f: impl FnOnce() -> R) -> R {
-        let was = REUSE.with(|r| std::mem::replace(&mut r.borrow_mut().off, true));
-        let out = f();
-        REUSE.with(|r| r.borrow_mut().off = was);
-        out
+        /// Puts the switch back however `f` ends (a panic included: the
+        /// pool's threads outlive it).
+        struct Restore(bool);
+        impl Drop for Restore {
+            fn drop(&mut self) {
+                REUSE.with(|r| r.borrow_mut().off = self.0);
+            }
+        }
+        let _restore = Restore(REUSE.with(|r| std::mem::replace(&mut r.borrow_mut().off, true)));
+        f()
     }
 }
 

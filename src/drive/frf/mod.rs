@@ -165,6 +165,11 @@ pub struct Frf {
     pub points: Vec<FrfPoint>,
 }
 
+/// The numbers [`SpeedLoopPlant::fingerprint`] holds: two flags, A, the
+/// four input and output columns and the feedback row, and fifteen
+/// controller and position-loop numbers.
+const FINGERPRINT_LEN: usize = 2 + STATES * STATES + 5 * STATES + 15;
+
 /// The loops of the cascade, inner to outer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Loop {
@@ -261,7 +266,8 @@ impl Linearised {
 
     /// Every field, destructured so that a field added to any of these
     /// structs fails to compile here until it is pushed too. The
-    /// resolvent is left out: it is computed from `plant.a` alone.
+    /// resolvent is left out: it is computed from `plant.a` alone
+    /// ([`Resolvent::new`]).
     fn push_bits(&self, out: &mut Vec<u64>) {
         let Linearised {
             plant,
@@ -548,9 +554,10 @@ impl SpeedLoopPlant {
     /// Every number this plant's responses are computed from, as bits in
     /// a fixed order: two plants with equal fingerprints answer every
     /// frequency with the same bits (the tuner reuses a tune on that).
-    pub fn fingerprint(&self) -> Vec<u64> {
-        let mut out = Vec::with_capacity(STATES * (STATES + 6) + 16);
+    pub(crate) fn fingerprint(&self) -> Vec<u64> {
+        let mut out = Vec::with_capacity(FINGERPRINT_LEN);
         self.lin.push_bits(&mut out);
+        debug_assert_eq!(out.len(), FINGERPRINT_LEN);
         out
     }
 
