@@ -44,9 +44,12 @@ fn a_burst_of_the_heaviest_requests_stops_at_its_budget() {
     // The heaviest inputs the ranges allow: 30 s runs at the slowest and
     // fastest feeds, twelve of them per grade comparison, the tuner at its
     // widest bandwidth and M_s, and hostile numbers that must be refused.
+    // The comparison's tune must succeed: the grades share one tune (a
+    // thread keeps it, failures too), so a failing one ended every grade
+    // at once (0.06 s) and only the twelve 30 s runs make it heavy (0.7 s).
     let grades = r#"{"name":"all","scenario":{"duration_s":30,"feed_mm_s":600},"grades":[1,2,3,4,5,6,7,8,9,10,11,12],
         "grade_costs":{"1":1,"2":1,"3":1,"4":1,"5":1,"6":1,"7":1,"8":1,"9":1,"10":1,"11":1,"12":1},
-        "controller":{"tune":{"ms":10,"current_bandwidth_rad_s":1000000}},
+        "controller":{"tune":{"ms":1.4}},
         "tolerance":{"metric":"te_rms_um","max":100}}"#;
     let mut requests: Vec<(&str, String)> = Vec::new();
     for _ in 0..4 {
