@@ -90,7 +90,7 @@ fn main() {
             Tunes::Reused,
         ),
         (
-            "the same grid, every tune and stiffness curve made afresh (before the reuse)",
+            "the same grid, every tune and stiffness curve made afresh (the curve twice a trial)",
             GRID_SPEC,
             Tunes::Fresh,
         ),

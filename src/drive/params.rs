@@ -211,19 +211,6 @@ impl FeedDrive {
         self.model_with_curve(stiffness_curve(&self.gear, self.slices, self.positions))
     }
 
-    /// [`Self::model`] with the stiffness curve of `built` when it was
-    /// built for the same gear and slicing (the same numbers: about 1 ms
-    /// of a trial, which builds its model to tune on and again with the
-    /// tuned gains); anything else is this drive's.
-    pub fn model_reusing(&self, built: DriveModel) -> Result<DriveModel, AccuracyError> {
-        let d = &built.drive;
-        if d.gear == self.gear && d.slices == self.slices && d.positions == self.positions {
-            self.model_with_curve(built.curve)
-        } else {
-            self.model()
-        }
-    }
-
     fn model_with_curve(&self, curve: StiffnessCurve) -> Result<DriveModel, AccuracyError> {
         let m = &self.mechanics;
         let c_n = 2.0 * m.mesh_damping_ratio * (curve.mean_n_per_m * m.pinion_mass_kg).sqrt();
@@ -287,30 +274,6 @@ impl DriveModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A model built from an earlier one's curve is the fresh model: the
-    /// same curve to the bit and this drive's gains; another gear's curve
-    /// is not taken.
-    #[test]
-    fn a_model_reusing_a_curve_is_the_fresh_model() {
-        let d = FeedDrive::paper();
-        let mut tuned = d.clone();
-        tuned.gains.speed_kp *= 2.0;
-        let reused = tuned.model_reusing(d.model().unwrap()).unwrap();
-        let fresh = tuned.model().unwrap();
-        assert_eq!(reused.curve, fresh.curve);
-        assert_eq!(reused.drive.gains.speed_kp, fresh.drive.gains.speed_kp);
-        assert_eq!(
-            format!("{:?}", reused.control),
-            format!("{:?}", fresh.control)
-        );
-        let mut spec = d.gear.spec();
-        spec.helix_deg = 12.0;
-        let other = FeedDrive::with_gear(GearDesign::new(&spec).unwrap());
-        let from_other = other.model_reusing(d.model().unwrap()).unwrap();
-        assert_eq!(from_other.curve, other.model().unwrap().curve);
-        assert_ne!(from_other.curve, fresh.curve);
-    }
 
     /// A curve found on the thread is the one built afresh, to the bit, and
     /// only an equal gear and slicing find it.

@@ -520,7 +520,11 @@ mod tests {
             }
         }
         assert!(saved > 0, "the fixed point is reached within 200 steps");
-        // A bracket 2 % wide is at its fixed point in about 50 steps.
+        // A bracket 2 % wide is at its fixed point in about 50 steps: its
+        // log width ln(101/99) = 0.020 halves each step down to that of
+        // adjacent doubles near 100, 2^-46 / 100 = 1.4e-16, so about
+        // log2(0.020 / 1.4e-16) = 47 steps, plus the evaluation at a and
+        // the step that finds the bracket unchanged.
         let before = calls.get();
         bisect_log(
             |w| {

@@ -6,7 +6,7 @@ use super::sampler::Params;
 use super::space::{ControllerSpace, StudySpec};
 use crate::analysis::{step_response, OrderLabel, OrderLine, Peak, Spectrum};
 use crate::budget::Budget;
-use crate::drive::{score_trial, simulate_coupled_within, DriveModel, FeedDrive};
+use crate::drive::{score_trial, simulate_coupled_within, FeedDrive};
 use crate::gear::{GearDesign, GearSpec};
 use crate::motor::RPM_PER_RAD_S;
 use crate::tuning::{analyse, tune_within, PlantModel, SpeedPlant};
@@ -337,17 +337,6 @@ pub(crate) fn apply_controller(
     drive: &mut FeedDrive,
     budget: &Budget,
 ) -> Result<Option<crate::tuning::Margins>, String> {
-    apply_controller_keeping(spec, p, drive, budget).map(|(margins, _)| margins)
-}
-
-/// [`apply_controller`], with the model the tuner built when it tuned on
-/// the drive (for the trial's own model to take its stiffness curve).
-fn apply_controller_keeping(
-    spec: &StudySpec,
-    p: &Params,
-    drive: &mut FeedDrive,
-    budget: &Budget,
-) -> Result<(Option<crate::tuning::Margins>, Option<DriveModel>), String> {
     use crate::drive::servo::Control;
     apply_servo(spec, p, drive)?;
     let control = spec.scenario.control_model();
@@ -359,14 +348,14 @@ fn apply_controller_keeping(
             drive.gains.current_kp = get("current_kp")?;
             drive.gains.current_ki = get("current_ki")?;
             match control {
-                Control::Sampled => margins_on_the_drive(spec, p, drive).map(|m| (Some(m), None)),
-                Control::Continuous => Ok((None, None)),
+                Control::Sampled => margins_on_the_drive(spec, p, drive).map(Some),
+                Control::Continuous => Ok(None),
             }
         }
         ControllerSpace::Tune { tune: t, .. } => {
             let mut target = t.target().map_err(|e| format!("tuning target: {e}"))?;
             let on_drive = target.plant == PlantModel::Drive;
-            let (tuned, built) = if on_drive {
+            let tuned = if on_drive {
                 use crate::drive::frf::OperatingPoint;
                 let model = drive.model().map_err(|e| format!("accuracy grade: {e}"))?;
                 let op = OperatingPoint::at_feed(
@@ -374,27 +363,24 @@ fn apply_controller_keeping(
                     operating_feed_mm_s(spec, p) * 1e-3,
                     spec.scenario.friction_n,
                 );
-                let tuned = crate::tuning::tune_drive_within(&model, &op, control, &target, budget);
-                (tuned, Some(model))
+                crate::tuning::tune_drive_within(&model, &op, control, &target, budget)
             } else {
                 target.delay_s += control_delay_s(spec, drive);
-                (tune_within(drive, &target, budget), None)
-            };
-            let tuned = tuned.map_err(|e| format!("tuning failed: {e}"))?;
+                tune_within(drive, &target, budget)
+            }
+            .map_err(|e| format!("tuning failed: {e}"))?;
             drive.gains.speed_kp = tuned.kp;
             drive.gains.speed_ki = tuned.ki;
             drive.gains.current_kp = tuned.current_kp;
             drive.gains.current_ki = tuned.current_ki;
             if on_drive {
-                return Ok((Some(tuned.margins), built));
+                return Ok(Some(tuned.margins));
             }
             match control {
-                Control::Sampled => margins_on_the_drive(spec, p, drive).map(|m| (Some(m), None)),
-                Control::Continuous => Ok((
-                    (target.plant == PlantModel::Rigid && target.setpoint_weight == 1.0)
-                        .then_some(tuned.margins),
-                    None,
-                )),
+                Control::Sampled => margins_on_the_drive(spec, p, drive).map(Some),
+                Control::Continuous => Ok((target.plant == PlantModel::Rigid
+                    && target.setpoint_weight == 1.0)
+                    .then_some(tuned.margins)),
             }
         }
     }
@@ -412,7 +398,7 @@ fn evaluate_inner(
     let mut metrics = Metrics::new();
     // The tuner's own margins when they are those of the plant below (the
     // rigid plant at the tuning delay, b = 1): the scan is not run twice.
-    let (tuned_margins, built) = apply_controller_keeping(spec, p, &mut drive, budget)?;
+    let tuned_margins = apply_controller(spec, p, &mut drive, budget)?;
     phases.lap("tuning", &mut since);
     let margins = tuned_margins.unwrap_or_else(|| {
         analyse(
@@ -430,11 +416,9 @@ fn evaluate_inner(
         )
     });
     phases.lap("margins", &mut since);
-    let mut model = match built {
-        Some(built) => drive.model_reusing(built),
-        None => drive.model(),
-    }
-    .map_err(|e| format!("accuracy grade: {e}"))?;
+    // The tuner's model built this gear's stiffness curve on this thread:
+    // this build takes it (`FeedDrive::model`).
+    let mut model = drive.model().map_err(|e| format!("accuracy grade: {e}"))?;
     phases.lap("model (stiffness curve, meshing error)", &mut since);
     // A swept feed is the trial's parameter; a fixed one the scenario's
     // (trials stored before feeds could vary have none).
