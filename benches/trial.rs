@@ -10,7 +10,8 @@ use feedopt::budget::Budget;
 use feedopt::drive::params::without_kept_curves;
 use feedopt::drive::score::same_fit;
 use feedopt::drive::{
-    score_coupled, score_coupled_baseline, simulate_coupled, CoupledScenario, FeedDrive,
+    score_coupled, score_coupled_baseline, simulate_coupled, without_wide_loops, CoupledScenario,
+    FeedDrive,
 };
 use feedopt::store::Store;
 use feedopt::study::run::Phases;
@@ -94,6 +95,11 @@ fn main() {
             GRID_SPEC,
             Tunes::Fresh,
         ),
+        (
+            "the same grid, tunes reused, the time loop at the x86-64 baseline (no AVX2)",
+            GRID_SPEC,
+            Tunes::ReusedNarrow,
+        ),
     ]);
     the_rest();
 }
@@ -105,6 +111,9 @@ fn main() {
 enum Tunes {
     Reused,
     Fresh,
+    /// Reused, with the time loop compiled for the x86-64 baseline only
+    /// (`without_wide_loops`): the AVX2 build's baseline.
+    ReusedNarrow,
 }
 
 /// Evaluate one trial with its tunes as asked.
@@ -114,6 +123,9 @@ fn evaluate_with(tunes: Tunes, spec: &StudySpec, p: &Params) -> (Outcome, Phases
         Tunes::Fresh => Reuse::without(|| {
             without_kept_curves(|| evaluate_profiled(spec, p, &Budget::unlimited()))
         }),
+        Tunes::ReusedNarrow => {
+            without_wide_loops(|| evaluate_profiled(spec, p, &Budget::unlimited()))
+        }
     }
 }
 

@@ -4,8 +4,8 @@
 //! The module map, from the bottom up; every arrow points down, and no two
 //! modules import each other:
 //!
-//! - the physics, pure and with no I/O: [`numeric`], [`range`] and
-//!   [`budget`] (helpers every layer may use), [`gear`], [`motor`],
+//! - the physics, pure and with no I/O: [`numeric`], [`range`],
+//!   [`budget`] and [`switch`] (helpers every layer may use), [`gear`], [`motor`],
 //!   [`drive`], [`analysis`], [`tuning`]. They never import the study
 //!   engine, the store, the edges, tokio or sqlx.
 //! - [`study`]: the engine (specs and their one validation, samplers,
@@ -33,5 +33,6 @@ pub mod report;
 pub mod server;
 pub mod store;
 pub mod study;
+pub mod switch;
 pub mod tuning;
 pub mod worker;

@@ -390,6 +390,43 @@ fn runs_are_bit_identical_and_thread_independent() {
     assert_eq!(a.final_state, b.final_state);
 }
 
+/// The time loops compiled for AVX2 (where the processor has it) give
+/// the baseline build's numbers to the bit: continuous and sampled, with
+/// dead time, and a reversal through zero speed under the position loop.
+#[test]
+fn the_wide_loops_are_the_baseline_to_the_bit() {
+    use feedopt::drive::servo::Control;
+    use feedopt::drive::without_wide_loops;
+    #[cfg(target_arch = "x86_64")]
+    if !std::arch::is_x86_feature_detected!("avx2") {
+        eprintln!("no AVX2 here: both runs take the baseline loops");
+    }
+    let model = FeedDrive::paper().model().unwrap();
+    for control in [Control::Continuous, Control::Sampled] {
+        let mut sc = CoupledScenario::paper();
+        sc.duration_s = 1.5;
+        sc.dead_time_v = Some(6.2);
+        sc.control = control;
+        let wide = simulate_coupled(&model, &sc).unwrap();
+        let base = without_wide_loops(|| simulate_coupled(&model, &sc).unwrap());
+        assert_eq!(wide.record, base.record, "{control:?}");
+        assert_eq!(wide.final_state, base.final_state, "{control:?}");
+    }
+    use feedopt::drive::motion::{MotionKind, MotionSpec};
+    let spec = MotionSpec::of(MotionKind::Reversal);
+    let base = CoupledScenario {
+        control: Control::Sampled,
+        ..CoupledScenario::paper()
+    };
+    let budget = feedopt::budget::Budget::unlimited();
+    let wide = feedopt::drive::simulate_motion(&model, &spec, &base, &budget).unwrap();
+    let narrow = without_wide_loops(|| {
+        feedopt::drive::simulate_motion(&model, &spec, &base, &budget).unwrap()
+    });
+    assert_eq!(wide.run.record, narrow.run.record);
+    assert_eq!(wide.run.final_state, narrow.run.final_state);
+}
+
 #[test]
 fn a_diverging_drive_is_an_error_not_a_panic() {
     let mut drive = FeedDrive::paper();

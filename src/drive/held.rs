@@ -210,8 +210,9 @@ impl Etd2Held {
     /// One step from (x, t) with the controller's held voltage `u`, the
     /// command's speed and angle at t being `reference` (the controller
     /// has just read them; unused when the last step's evaluation is
-    /// carried).
-    #[inline]
+    /// carried). Always inlined: the time loop's AVX2 build compiles it
+    /// for AVX2 (`simulate::coupled_avx2`).
+    #[inline(always)]
     pub fn step(
         &mut self,
         model: &DriveModel,

@@ -75,14 +75,15 @@ impl Etd2 {
     }
 
     /// One step from (x, t).
-    #[inline]
+    #[inline(always)]
     pub fn step(&self, model: &DriveModel, x: &State, t: f64, inputs: &Inputs) -> State {
         self.step_with(model, x, t, inputs, Physics::Full)
     }
 
     /// One step of the model evaluated as `physics` says (the held
-    /// voltage of a sampled controller).
-    #[inline]
+    /// voltage of a sampled controller). Always inlined: the time loop's
+    /// AVX2 build compiles it for AVX2 (`simulate::coupled_avx2`).
+    #[inline(always)]
     pub fn step_with(
         &self,
         model: &DriveModel,
@@ -128,8 +129,9 @@ impl Etd2Plant {
         }
     }
 
-    /// One step with the controller's held voltage `u`.
-    #[inline]
+    /// One step with the controller's held voltage `u` (always inlined,
+    /// as [`Etd2::step_with`] is).
+    #[inline(always)]
     pub fn step(
         &self,
         model: &DriveModel,
@@ -174,7 +176,7 @@ impl EtdAb2 {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     pub fn step(&mut self, model: &DriveModel, x: &State, t: f64, inputs: &Inputs) -> State {
         let f = model.derivative(x, t, inputs, Physics::Full);
         let next = match &self.previous {

@@ -23,6 +23,6 @@ pub use score::{
     te_window_stats, CoupledScores,
 };
 pub use simulate::{
-    simulate_coupled, simulate_coupled_within, simulate_motion, CoupledRun, CoupledScenario,
-    Method, MotionRun, PlantStep, Record, SimError, MOTOR_SPEED_MAX_RAD_S,
+    simulate_coupled, simulate_coupled_within, simulate_motion, without_wide_loops, CoupledRun,
+    CoupledScenario, Method, MotionRun, PlantStep, Record, SimError, MOTOR_SPEED_MAX_RAD_S,
 };

@@ -129,15 +129,7 @@ thread_local! {
 /// trial bench's baseline).
 #[doc(hidden)]
 pub fn without_kept_curves<R>(f: impl FnOnce() -> R) -> R {
-    /// Puts the switch back however `f` ends (a panic included).
-    struct Restore(bool);
-    impl Drop for Restore {
-        fn drop(&mut self) {
-            CURVES_OFF.with(|off| off.set(self.0));
-        }
-    }
-    let _restore = Restore(CURVES_OFF.with(|off| off.replace(true)));
-    f()
+    crate::switch::with(&CURVES_OFF, true, f)
 }
 
 /// The mesh stiffness curve of `gear` sliced so, the one this thread

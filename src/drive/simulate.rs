@@ -322,6 +322,58 @@ pub fn simulate_coupled_within(
     budget: &Budget,
 ) -> Result<CoupledRun, SimError> {
     scenario.validate()?;
+    #[cfg(target_arch = "x86_64")]
+    if wide_loops() {
+        // SAFETY: the processor has AVX2 (detected at run time).
+        return unsafe { coupled_avx2(model, scenario, budget) };
+    }
+    coupled(model, scenario, budget)
+}
+
+thread_local! {
+    static WIDE_OFF: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether the time loops run compiled for AVX2: where the processor has
+/// it, unless this thread turned it off ([`without_wide_loops`]).
+#[cfg(target_arch = "x86_64")]
+fn wide_loops() -> bool {
+    !WIDE_OFF.with(|off| off.get()) && std::arch::is_x86_feature_detected!("avx2")
+}
+
+/// Run `f` with this thread's time loops compiled for the baseline
+/// x86-64 (SSE2) only: the bench's baseline and the test's reference.
+#[doc(hidden)]
+pub fn without_wide_loops<R>(f: impl FnOnce() -> R) -> R {
+    crate::switch::with(&WIDE_OFF, true, f)
+}
+
+/// [`coupled`] compiled for AVX2: the time loop, the plant steps and the
+/// controller inlined into it use 256-bit registers where the compiler
+/// vectorises (the propagator products). No FMA and no reassociation, so
+/// every operation and its order are the baseline's: the same numbers to
+/// the bit (tested). Measured on the 2-core AMD EPYC (the trial bench,
+/// both in one run): the grid trial's simulation 29.6-30.4 ms against
+/// 25.9 ms, and `study run --threads 1` of that grid 42.6-55.6 against
+/// 38.6-42.0 ms a trial.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn coupled_avx2(
+    model: &DriveModel,
+    scenario: &CoupledScenario,
+    budget: &Budget,
+) -> Result<CoupledRun, SimError> {
+    coupled(model, scenario, budget)
+}
+
+/// The run of a valid scenario, sampled or continuous (inlined into both
+/// builds of [`simulate_coupled_within`]).
+#[inline(always)]
+fn coupled(
+    model: &DriveModel,
+    scenario: &CoupledScenario,
+    budget: &Budget,
+) -> Result<CoupledRun, SimError> {
     if scenario.control == Control::Sampled {
         return simulate_sampled(model, scenario, budget);
     }
@@ -343,6 +395,8 @@ pub fn simulate_coupled_within(
         &inputs,
         h,
         budget,
+        // Inlined, so that the AVX2 build compiles the step for AVX2.
+        #[inline(always)]
         |_, t, x| match &mut stepper {
             Stepper::Etd2(e) => e.step(model, x, t, &inputs),
             Stepper::EtdAb2(e) => e.step(model, x, t, &inputs),
@@ -356,6 +410,7 @@ pub fn simulate_coupled_within(
 /// drift over 1e5 steps), the budget looked at every
 /// [`BUDGET_EVERY_STEPS`], the state checked and recorded at the
 /// recording rate and at the end. `step(n, t, x)` is the state at t + h.
+#[inline(always)]
 fn run_steps(
     model: &DriveModel,
     scenario: &CoupledScenario,
@@ -411,6 +466,7 @@ fn check_state(x: &State, t: f64, limit_speed: f64) -> Result<(), SimError> {
 /// The run under the drive's sampled loops: one ETD2 step per current-loop
 /// period with the held voltage as the plant's input (its linear part has
 /// no controller), the controller sampling the state at each step's start.
+#[inline(always)]
 fn simulate_sampled(
     model: &DriveModel,
     scenario: &CoupledScenario,
@@ -452,32 +508,41 @@ fn simulate_sampled(
         (_, PlantStep::Dense) => Stepper::Dense(Box::new(Etd2Plant::new(model, h))),
     };
     let r_over_i = model.pitch_radius_m * model.k.inv_ratio;
-    run_steps(model, scenario, &inputs, h, budget, |n, t, x| {
-        let (omega_ref, theta_ref, alpha_ref) = inputs.speed.at3(t);
-        let theta_m = theta_ref - x[ix::LAG];
-        let te = r_over_i * (x[ix::LAG] + x[ix::TWIST]) + x[ix::MESH] + x[ix::SUPPORT];
-        let u = digital.sample(
-            n,
-            &Measured {
-                motor_angle_rad: theta_m,
-                carriage_m: r_over_i * theta_ref - te,
-                current: crate::motor::transforms::Dq {
-                    d: x[ix::I_D],
-                    q: x[ix::I_Q],
+    // The step inlined, so that the AVX2 build compiles it for AVX2.
+    run_steps(
+        model,
+        scenario,
+        &inputs,
+        h,
+        budget,
+        #[inline(always)]
+        |n, t, x| {
+            let (omega_ref, theta_ref, alpha_ref) = inputs.speed.at3(t);
+            let theta_m = theta_ref - x[ix::LAG];
+            let te = r_over_i * (x[ix::LAG] + x[ix::TWIST]) + x[ix::MESH] + x[ix::SUPPORT];
+            let u = digital.sample(
+                n,
+                &Measured {
+                    motor_angle_rad: theta_m,
+                    carriage_m: r_over_i * theta_ref - te,
+                    current: crate::motor::transforms::Dq {
+                        d: x[ix::I_D],
+                        q: x[ix::I_Q],
+                    },
                 },
-            },
-            &Command {
-                speed_rad_s: omega_ref,
-                angle_rad: theta_ref,
-                accel_rad_s2: alpha_ref,
-            },
-        );
-        match &mut stepper {
-            Stepper::Forcing(e) => e.step(model, x, t, &inputs, u, (omega_ref, theta_ref)),
-            Stepper::Dense(e) => e.step(model, x, t, &inputs, u),
-            Stepper::Rk4 { substeps } => rk4_held(model, x, t, h, *substeps, &inputs, u),
-        }
-    })
+                &Command {
+                    speed_rad_s: omega_ref,
+                    angle_rad: theta_ref,
+                    accel_rad_s2: alpha_ref,
+                },
+            );
+            match &mut stepper {
+                Stepper::Forcing(e) => e.step(model, x, t, &inputs, u, (omega_ref, theta_ref)),
+                Stepper::Dense(e) => e.step(model, x, t, &inputs, u),
+                Stepper::Rk4 { substeps } => rk4_held(model, x, t, h, *substeps, &inputs, u),
+            }
+        },
+    )
 }
 
 /// A position-loop run: the motion of `spec` on this drive with the

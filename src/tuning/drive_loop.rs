@@ -298,7 +298,6 @@ fn tune_key(plant: &SpeedLoopPlant, model: &DriveModel, target: &TuneTarget) -> 
 #[derive(Default)]
 pub struct Reuse {
     kept: std::collections::VecDeque<(Vec<u64>, Result<TunedGains, TuneError>)>,
-    off: bool,
     hits: usize,
     misses: usize,
 }
@@ -307,7 +306,7 @@ impl Reuse {
     const KEPT: usize = 64;
 
     fn find(&mut self, key: &[u64]) -> Option<Result<TunedGains, TuneError>> {
-        if self.off {
+        if REUSE_OFF.with(|off| off.get()) {
             return None;
         }
         let found = self
@@ -323,7 +322,7 @@ impl Reuse {
     }
 
     fn keep(&mut self, key: Vec<u64>, tuned: Result<TunedGains, TuneError>) {
-        if self.off {
+        if REUSE_OFF.with(|off| off.get()) {
             return;
         }
         if self.kept.len() == Self::KEPT {
@@ -345,21 +344,13 @@ impl Reuse {
     /// baseline, and the tests' reference).
     #[doc(hidden)]
     pub fn without<R>(f: impl FnOnce() -> R) -> R {
-        /// Puts the switch back however `f` ends (a panic included: the
-        /// pool's threads outlive it).
-        struct Restore(bool);
-        impl Drop for Restore {
-            fn drop(&mut self) {
-                REUSE.with(|r| r.borrow_mut().off = self.0);
-            }
-        }
-        let _restore = Restore(REUSE.with(|r| std::mem::replace(&mut r.borrow_mut().off, true)));
-        f()
+        crate::switch::with(&REUSE_OFF, true, f)
     }
 }
 
 thread_local! {
     static REUSE: std::cell::RefCell<Reuse> = std::cell::RefCell::new(Reuse::default());
+    static REUSE_OFF: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 /// The margins of given speed gains on the drive's own speed loop.
