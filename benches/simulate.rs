@@ -6,7 +6,8 @@
 
 use feedopt::analysis::Peak;
 use feedopt::drive::{
-    score_coupled, simulate_coupled, CoupledScenario, CoupledScores, DriveModel, FeedDrive, Method,
+    score_coupled, simulate_coupled, without_wide_loops, CoupledScenario, CoupledScores,
+    DriveModel, FeedDrive, Method,
 };
 use rayon::prelude::*;
 use std::time::Instant;
@@ -104,6 +105,22 @@ fn main() {
             worst.1, worst.0
         );
     }
+
+    // The time loop compiled for AVX2 (where the processor has it, the
+    // default) against the x86-64 baseline, runs alternated so that the
+    // machine's drift falls on both; the same numbers to the bit.
+    let mut sc = base.clone();
+    sc.method = Method::Etd2 { step_s: 100e-6 };
+    let (mut wide, mut narrow) = (Vec::new(), Vec::new());
+    for _ in 0..9 {
+        wide.push(run(&model, &sc).0);
+        narrow.push(without_wide_loops(|| run(&model, &sc).0));
+    }
+    println!(
+        "ETD2 100 us, the time loop compiled for AVX2: {:.1} ms (median of 9), at the x86-64 baseline: {:.1} ms",
+        median(wide),
+        median(narrow)
+    );
 
     // Scale: the cost of a run against simulated time, 1 to 100 s (the
     // fastest of 3 each, so that the machine's drift does not bend the

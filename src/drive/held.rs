@@ -106,9 +106,11 @@ impl DriveModel {
 
         // The mesh force beyond k_mean cos(a_n) q_n + c_n cos(a_n) q_n'.
         let (e, slope) = if inputs.mesh_error {
-            self.meshing_error_at(theta_g, |m, theta| {
-                m.error_and_slope_turned(theta, &mut turns.mesh)
-            })
+            self.meshing_error_at(
+                theta_g,
+                #[inline(always)]
+                |m, theta| m.error_and_slope_turned(theta, &mut turns.mesh),
+            )
         } else {
             (0.0, 0.0)
         };
@@ -222,6 +224,25 @@ impl Etd2Held {
         u: Dq,
         reference: (f64, f64),
     ) -> State {
+        let mut next = *x;
+        self.step_in_place(model, &mut next, t, inputs, u, reference);
+        next
+    }
+
+    /// [`Etd2Held::step`] writing the new state over `x` (the time loop's:
+    /// a state returned by value and copied into place was reloaded across
+    /// the stores that built it, a store-forwarding stall that was 9 % of
+    /// a sampled study's time in the profile).
+    #[inline(always)]
+    pub fn step_in_place(
+        &mut self,
+        model: &DriveModel,
+        x: &mut State,
+        t: f64,
+        inputs: &Inputs,
+        u: Dq,
+        reference: (f64, f64),
+    ) {
         let x0: [f64; P] = std::array::from_fn(|i| x[PLANT[i]]);
         let n0 = match self.carried.take() {
             // The step that ended here: its forcing, with this period's voltage.
@@ -246,11 +267,11 @@ impl Etd2Held {
             axpy(&mut a, col, s1 - s0);
         }
         self.carried = Some((t1, n1, u));
-        let mut out = State::zeros();
+        // The plant's states, and zero for the PI integrals it has not.
+        *x = State::zeros();
         for (i, &k) in PLANT.iter().enumerate() {
-            out[k] = a[i];
+            x[k] = a[i];
         }
-        out
     }
 }
 

@@ -129,7 +129,7 @@ impl From<SpeedProfile> for Profile {
 
 impl Profile {
     /// Speed (rad/s) and angle (rad) at t.
-    #[inline]
+    #[inline(always)]
     pub fn at(&self, t: f64) -> (f64, f64) {
         match self {
             Profile::Steps(p) => p.at(t),

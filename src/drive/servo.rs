@@ -494,12 +494,19 @@ impl Digital {
 
     /// One interrupt at sample `n`: run the loops due, and return the
     /// voltage to hold over [t_n, t_(n+1)) (the one computed a sample ago).
-    #[inline]
+    /// Always inlined: the time loop's AVX2 build compiles it for AVX2.
+    #[inline(always)]
     pub fn sample(&mut self, n: usize, m: &Measured, c: &Command) -> Dq {
         debug_assert_eq!(n, self.samples, "samples are taken in turn from 0");
-        let encoder = quantise(m.motor_angle_rad, self.quantum_rad);
         let position_due = self.position_due.tick();
         let speed_due = self.speed_due.tick();
+        // Read only when a loop that uses it runs (its division was 5 % of
+        // a sampled study's time in the profile, at every current sample).
+        let encoder = if position_due || speed_due {
+            quantise(m.motor_angle_rad, self.quantum_rad)
+        } else {
+            0.0
+        };
         if position_due {
             match &self.position {
                 Some(p) => {

@@ -397,10 +397,12 @@ fn coupled(
         budget,
         // Inlined, so that the AVX2 build compiles the step for AVX2.
         #[inline(always)]
-        |_, t, x| match &mut stepper {
-            Stepper::Etd2(e) => e.step(model, x, t, &inputs),
-            Stepper::EtdAb2(e) => e.step(model, x, t, &inputs),
-            Stepper::Rk4 => rk4(model, x, t, h, &inputs),
+        |_, t, x| {
+            *x = match &mut stepper {
+                Stepper::Etd2(e) => e.step(model, x, t, &inputs),
+                Stepper::EtdAb2(e) => e.step(model, x, t, &inputs),
+                Stepper::Rk4 => rk4(model, x, t, h, &inputs),
+            }
         },
     )
 }
@@ -409,7 +411,8 @@ fn coupled(
 /// the scenario's duration (t from the step count, not by accumulation: no
 /// drift over 1e5 steps), the budget looked at every
 /// [`BUDGET_EVERY_STEPS`], the state checked and recorded at the
-/// recording rate and at the end. `step(n, t, x)` is the state at t + h.
+/// recording rate and at the end. `step(n, t, x)` takes x from t to t + h
+/// in place.
 #[inline(always)]
 fn run_steps(
     model: &DriveModel,
@@ -417,7 +420,7 @@ fn run_steps(
     inputs: &Inputs,
     h: f64,
     budget: &Budget,
-    mut step: impl FnMut(usize, f64, &State) -> State,
+    mut step: impl FnMut(usize, f64, &mut State),
 ) -> Result<CoupledRun, SimError> {
     let steps = (scenario.duration_s / h).round() as usize;
     let every = ((1.0 / scenario.record_hz) / h).round().max(1.0) as usize;
@@ -425,13 +428,22 @@ fn run_steps(
     let mut x = State::zeros();
     record.push(model, inputs, &x, 0.0);
     let limit_speed = scenario.speed_limit_rad_s();
+    // Steps to the next record, counted down: (n + 1) % every == 0 was an
+    // integer division a step (2.5 % of a sampled trial's time in the
+    // profile).
+    let mut record_in = every;
     for n in 0..steps {
         if n % BUDGET_EVERY_STEPS == 0 {
             budget.check()?;
         }
-        x = step(n, n as f64 * h, &x);
+        step(n, n as f64 * h, &mut x);
         let t1 = (n + 1) as f64 * h;
-        if (n + 1) % every == 0 || n + 1 == steps {
+        record_in -= 1;
+        let due = record_in == 0;
+        if due {
+            record_in = every;
+        }
+        if due || n + 1 == steps {
             check_state(&x, t1, limit_speed)?;
             record.push(model, inputs, &x, t1);
         }
@@ -537,9 +549,11 @@ fn simulate_sampled(
                 },
             );
             match &mut stepper {
-                Stepper::Forcing(e) => e.step(model, x, t, &inputs, u, (omega_ref, theta_ref)),
-                Stepper::Dense(e) => e.step(model, x, t, &inputs, u),
-                Stepper::Rk4 { substeps } => rk4_held(model, x, t, h, *substeps, &inputs, u),
+                Stepper::Forcing(e) => {
+                    e.step_in_place(model, x, t, &inputs, u, (omega_ref, theta_ref))
+                }
+                Stepper::Dense(e) => *x = e.step(model, x, t, &inputs, u),
+                Stepper::Rk4 { substeps } => *x = rk4_held(model, x, t, h, *substeps, &inputs, u),
             }
         },
     )
