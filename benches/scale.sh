@@ -2,8 +2,8 @@
 # Cost and memory against the number of trials (issue 14, item 6).
 #
 #  1. target/release/feedopt (built with cargo only when it is missing);
-#  2. studies of SIZES trials (default 100 1000 10000; 100000 takes about
-#     20 min on 2 cores and 2.7 GB of database) of a short scenario: 100
+#  2. studies of SIZES trials (default 100 1000 10000; 100000 took 14 min
+#     on 2 cores and 190 MB of database) of a short scenario: 100
 #     mm/s, the 1 s start-up and one pinion revolution (3.1 s simulated),
 #     helix x grade, random sampler, two objectives, through
 #     `feedopt study run` on THREADS threads (default 2): wall time, ms a
@@ -14,8 +14,8 @@
 #     dashboard page /studies/1 (time and size), and the RSS after each.
 #
 # Linear cost means a constant ms a trial across sizes; the memory goal is
-# 200 MiB RSS for a 100 000-trial study (issue 17 is the storage that makes
-# it reachable: today a trial stores its plot data).
+# 200 MiB RSS for a 100 000-trial study (reached since issue 17's storage:
+# plot data only for the trials that lead; see the README).
 # Run: bash benches/scale.sh   (SIZES="100 1000" THREADS=1 to change)
 set -euo pipefail
 
