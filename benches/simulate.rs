@@ -1,7 +1,8 @@
 //! Bench: the 10 s paper-coupled run (dead time on) on one core, time per
 //! simulated second, a 16-feed sweep on all cores, and the accuracy kept
 //! against a 1 us RK4 reference of the same model, and the cost against
-//! simulated time from 1.5 to 100 s. Prints figures.
+//! simulated time from 1.5 to 100 s, and the time loop compiled for AVX2
+//! against the x86-64 baseline. Prints figures.
 //! Run: cargo bench --bench simulate
 
 use feedopt::analysis::Peak;
@@ -108,7 +109,8 @@ fn main() {
 
     // The time loop compiled for AVX2 (where the processor has it, the
     // default) against the x86-64 baseline, runs alternated so that the
-    // machine's drift falls on both; the same numbers to the bit.
+    // machine's drift falls on both (the same numbers to the bit:
+    // tests/simulate.rs checks it).
     let mut sc = base.clone();
     sc.method = Method::Etd2 { step_s: 100e-6 };
     let (mut wide, mut narrow) = (Vec::new(), Vec::new());

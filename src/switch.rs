@@ -5,16 +5,16 @@
 use std::cell::Cell;
 use std::thread::LocalKey;
 
-/// Run `f` with this thread's `switch` set to `on`, and put it back
+/// Run `f` with this thread's `switch` set to `value`, and put it back
 /// however `f` ends (a panic included: a pool's threads outlive it).
-pub fn with<R>(switch: &'static LocalKey<Cell<bool>>, on: bool, f: impl FnOnce() -> R) -> R {
+pub fn with<R>(switch: &'static LocalKey<Cell<bool>>, value: bool, f: impl FnOnce() -> R) -> R {
     struct Restore(&'static LocalKey<Cell<bool>>, bool);
     impl Drop for Restore {
         fn drop(&mut self) {
             self.0.with(|s| s.set(self.1));
         }
     }
-    let _restore = Restore(switch, switch.with(|s| s.replace(on)));
+    let _restore = Restore(switch, switch.with(|s| s.replace(value)));
     f()
 }
 

@@ -390,41 +390,82 @@ fn runs_are_bit_identical_and_thread_independent() {
     assert_eq!(a.final_state, b.final_state);
 }
 
-/// The time loops compiled for AVX2 (where the processor has it) give
-/// the baseline build's numbers to the bit: continuous and sampled, with
-/// dead time, and a reversal through zero speed under the position loop.
+/// The time loop compiled for AVX2 (where the processor has it) gives the
+/// baseline build's numbers to the bit (every recorded number and the
+/// final state compared by their bits, -0 against +0 included): every
+/// stepper, continuous and sampled, with dead time, and a reversal through
+/// zero speed under the position loop.
 #[test]
 fn the_wide_loops_are_the_baseline_to_the_bit() {
+    use feedopt::budget::Budget;
+    use feedopt::drive::motion::{MotionKind, MotionSpec};
     use feedopt::drive::servo::Control;
-    use feedopt::drive::without_wide_loops;
+    use feedopt::drive::{simulate_motion, without_wide_loops, CoupledRun, PlantStep};
     #[cfg(target_arch = "x86_64")]
     if !std::arch::is_x86_feature_detected!("avx2") {
-        eprintln!("no AVX2 here: both runs take the baseline loops");
+        eprintln!("no AVX2 here: both runs take the baseline loop");
     }
+    let bits = |r: &CoupledRun| {
+        let c = &r.record;
+        let columns = [
+            &c.time_s,
+            &c.motor_speed_rpm,
+            &c.i_d_a,
+            &c.i_q_a,
+            &c.load_position_mm,
+            &c.transmission_error_um,
+            &c.load_accel_m_s2,
+        ];
+        let mut v: Vec<u64> = columns
+            .iter()
+            .flat_map(|col| col.iter().map(|x| x.to_bits()))
+            .collect();
+        v.extend(r.final_state.iter().map(|x| x.to_bits()));
+        v
+    };
     let model = FeedDrive::paper().model().unwrap();
-    for control in [Control::Continuous, Control::Sampled] {
+    let cases = [
+        (
+            Control::Continuous,
+            Method::Etd2 { step_s: 100e-6 },
+            PlantStep::Forcing,
+        ),
+        (
+            Control::Continuous,
+            Method::EtdAb2 { step_s: 100e-6 },
+            PlantStep::Forcing,
+        ),
+        (Control::Sampled, Method::default(), PlantStep::Forcing),
+        (Control::Sampled, Method::default(), PlantStep::Dense),
+        (
+            Control::Sampled,
+            Method::Rk4 { step_s: 5e-6 },
+            PlantStep::Forcing,
+        ),
+    ];
+    for (control, method, plant_step) in cases {
         let mut sc = CoupledScenario::paper();
         sc.duration_s = 1.5;
         sc.dead_time_v = Some(6.2);
         sc.control = control;
+        sc.method = method;
+        sc.plant_step = plant_step;
         let wide = simulate_coupled(&model, &sc).unwrap();
         let base = without_wide_loops(|| simulate_coupled(&model, &sc).unwrap());
-        assert_eq!(wide.record, base.record, "{control:?}");
-        assert_eq!(wide.final_state, base.final_state, "{control:?}");
+        assert!(
+            bits(&wide) == bits(&base),
+            "{control:?} {method:?} {plant_step:?}"
+        );
     }
-    use feedopt::drive::motion::{MotionKind, MotionSpec};
     let spec = MotionSpec::of(MotionKind::Reversal);
     let base = CoupledScenario {
         control: Control::Sampled,
         ..CoupledScenario::paper()
     };
-    let budget = feedopt::budget::Budget::unlimited();
-    let wide = feedopt::drive::simulate_motion(&model, &spec, &base, &budget).unwrap();
-    let narrow = without_wide_loops(|| {
-        feedopt::drive::simulate_motion(&model, &spec, &base, &budget).unwrap()
-    });
-    assert_eq!(wide.run.record, narrow.run.record);
-    assert_eq!(wide.run.final_state, narrow.run.final_state);
+    let budget = Budget::unlimited();
+    let wide = simulate_motion(&model, &spec, &base, &budget).unwrap();
+    let narrow = without_wide_loops(|| simulate_motion(&model, &spec, &base, &budget).unwrap());
+    assert!(bits(&wide.run) == bits(&narrow.run), "the reversal");
 }
 
 #[test]

@@ -170,7 +170,7 @@ impl DriveModel {
 /// ETD2 on the plant under a held voltage in forcing form, one forcing
 /// evaluation a step (see the module). Steps follow each other: the last
 /// step's evaluation is carried to the step that starts at its end time,
-/// which must start from the state it returned (as the time loop does);
+/// which must start from the state it left (as the time loop does);
 /// a step at any other time evaluates afresh.
 #[derive(Debug, Clone)]
 pub struct Etd2Held {
@@ -212,9 +212,9 @@ impl Etd2Held {
     /// One step from (x, t) with the controller's held voltage `u`, the
     /// command's speed and angle at t being `reference` (the controller
     /// has just read them; unused when the last step's evaluation is
-    /// carried). Always inlined: the time loop's AVX2 build compiles it
-    /// for AVX2 (`simulate::coupled_avx2`).
-    #[inline(always)]
+    /// carried). The new state by value (the tests'; the time loop steps
+    /// in place).
+    #[inline]
     pub fn step(
         &mut self,
         model: &DriveModel,
@@ -232,7 +232,8 @@ impl Etd2Held {
     /// [`Etd2Held::step`] writing the new state over `x` (the time loop's:
     /// a state returned by value and copied into place was reloaded across
     /// the stores that built it, a store-forwarding stall that was 9 % of
-    /// a sampled study's time in the profile).
+    /// a sampled study's time in the profile). Always inlined: the time
+    /// loop's AVX2 build compiles it for AVX2 (`simulate::coupled_avx2`).
     #[inline(always)]
     pub fn step_in_place(
         &mut self,

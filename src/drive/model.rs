@@ -141,7 +141,7 @@ impl Profile {
     }
 
     /// Speed, angle and acceleration (rad/s^2) at t.
-    #[inline]
+    #[inline(always)]
     pub fn at3(&self, t: f64) -> (f64, f64, f64) {
         match self {
             Profile::Steps(p) => {

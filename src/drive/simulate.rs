@@ -331,18 +331,21 @@ pub fn simulate_coupled_within(
 }
 
 thread_local! {
+    /// Set while [`without_wide_loops`] runs.
     static WIDE_OFF: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
-/// Whether the time loops run compiled for AVX2: where the processor has
-/// it, unless this thread turned it off ([`without_wide_loops`]).
+/// Whether the coupled run's time loop runs compiled for AVX2: where the
+/// processor has it, unless this thread turned it off
+/// ([`without_wide_loops`]).
 #[cfg(target_arch = "x86_64")]
 fn wide_loops() -> bool {
     !WIDE_OFF.with(|off| off.get()) && std::arch::is_x86_feature_detected!("avx2")
 }
 
-/// Run `f` with this thread's time loops compiled for the baseline
-/// x86-64 (SSE2) only: the bench's baseline and the test's reference.
+/// Run `f` with this thread's coupled runs stepped by the time loop
+/// compiled for the x86-64 baseline (SSE2): the benches' baseline and the
+/// test's reference.
 #[doc(hidden)]
 pub fn without_wide_loops<R>(f: impl FnOnce() -> R) -> R {
     crate::switch::with(&WIDE_OFF, true, f)
@@ -352,10 +355,10 @@ pub fn without_wide_loops<R>(f: impl FnOnce() -> R) -> R {
 /// controller inlined into it use 256-bit registers where the compiler
 /// vectorises (the propagator products). No FMA and no reassociation, so
 /// every operation and its order are the baseline's: the same numbers to
-/// the bit (tested). Measured on the 2-core AMD EPYC (the trial bench,
-/// both in one run): the grid trial's simulation 29.6-30.4 ms against
-/// 25.9 ms, and `study run --threads 1` of that grid 42.6-55.6 against
-/// 38.6-42.0 ms a trial.
+/// the bit (tests/simulate.rs). Measured on the 2-core AMD EPYC
+/// (`cargo bench --bench trial`, both in one run, two runs): the sampled
+/// grid trial's simulation 30.95 / 31.93 ms at the baseline, 21.32 / 21.82
+/// ms here (the continuous run's gains little: 37.4 against 36.5 ms).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn coupled_avx2(
