@@ -402,7 +402,7 @@ fn the_wide_loops_are_the_baseline_to_the_bit() {
     use feedopt::drive::servo::Control;
     use feedopt::drive::{simulate_motion, without_wide_loops, CoupledRun, PlantStep};
     #[cfg(target_arch = "x86_64")]
-    if !std::arch::is_x86_feature_detected!("avx2") {
+    if !feedopt::numeric::has_avx2() {
         eprintln!("no AVX2 here: both runs take the baseline loop");
     }
     let bits = |r: &CoupledRun| {

@@ -288,23 +288,18 @@ mod tests {
         assert_eq!((&curve, found), (&first, 1), "another grade finds it");
         let mut finer = d.clone();
         finer.slices = 20;
-        let (coarse, found) = build(&finer);
-        assert_eq!(
-            (&coarse, found),
-            (&fresh(&finer), 0),
-            "another slicing builds its own"
-        );
-        assert_ne!(coarse, first);
         let mut spec = d.gear.spec();
         spec.helix_deg = 25.0;
         let other = FeedDrive::with_gear(GearDesign::new(&spec).unwrap());
-        let (curve, found) = build(&other);
-        assert_eq!(
-            (&curve, found),
-            (&fresh(&other), 0),
-            "another helix builds its own"
-        );
-        assert_ne!(curve, first);
+        for (what, drive) in [("slicing", finer), ("helix", other)] {
+            let (curve, found) = build(&drive);
+            assert_eq!(
+                (&curve, found),
+                (&fresh(&drive), 0),
+                "another {what} builds its own"
+            );
+            assert_ne!(curve, first, "another {what}");
+        }
         // Past the curves kept, the oldest is built again: the same numbers.
         for teeth in 20..(20 + CURVES_KEPT as u32) {
             let mut spec = d.gear.spec();

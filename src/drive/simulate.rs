@@ -340,7 +340,7 @@ thread_local! {
 /// ([`without_wide_loops`]).
 #[cfg(target_arch = "x86_64")]
 fn wide_loops() -> bool {
-    !WIDE_OFF.with(|off| off.get()) && std::arch::is_x86_feature_detected!("avx2")
+    !WIDE_OFF.with(|off| off.get()) && crate::numeric::has_avx2()
 }
 
 /// Run `f` with this thread's coupled runs stepped by the time loop
@@ -353,9 +353,8 @@ pub fn without_wide_loops<R>(f: impl FnOnce() -> R) -> R {
 
 /// [`coupled`] compiled for AVX2: the time loop, the plant steps and the
 /// controller inlined into it use 256-bit registers where the compiler
-/// vectorises (the propagator products). No FMA and no reassociation, so
-/// every operation and its order are the baseline's: the same numbers to
-/// the bit (tests/simulate.rs). Measured on the 2-core AMD EPYC
+/// vectorises (the propagator products). The same numbers to the bit as
+/// the baseline build ([`crate::numeric::has_avx2`]; tests/simulate.rs). Measured on the 2-core AMD EPYC
 /// (`cargo bench --bench trial`, both in one run, two runs): the sampled
 /// grid trial's simulation 30.95 / 31.93 ms at the baseline, 21.32 / 21.82
 /// ms here (the continuous run's gains little: 37.4 against 36.5 ms).
@@ -392,13 +391,13 @@ fn coupled(
         Method::EtdAb2 { step_s } => Stepper::EtdAb2(Box::new(EtdAb2::new(model, step_s))),
         Method::Rk4 { .. } => Stepper::Rk4,
     };
+    // The step inlined, so that the AVX2 build compiles it for AVX2.
     run_steps(
         model,
         scenario,
         &inputs,
         h,
         budget,
-        // Inlined, so that the AVX2 build compiles the step for AVX2.
         #[inline(always)]
         |_, t, x| {
             *x = match &mut stepper {

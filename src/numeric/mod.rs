@@ -10,6 +10,17 @@ mod trig;
 use std::sync::OnceLock;
 pub use trig::{sin_cos, Turning};
 
+/// Whether this processor has AVX2, for the loops compiled twice (the
+/// time loop, the TPE sampler's densities): the AVX2 build is taken where
+/// it has. Only AVX2 is enabled, never fused multiply-add, and the code
+/// never reassociates, so both builds do the same IEEE operations in the
+/// same order: the same numbers to the bit on every x86-64 processor (each
+/// caller's tests compare them).
+#[cfg(target_arch = "x86_64")]
+pub fn has_avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2")
+}
+
 /// Nodes and weights of the n-point Gauss-Legendre rule on [-1, 1].
 ///
 /// Computed by Newton iteration on the Legendre recurrence (Golub-Welsch would

@@ -76,7 +76,7 @@
 //! tail formula's own error of 1.5e-7, counts as 0, so that of the far
 //! bound is mostly not computed). Both loops vectorise, and run compiled
 //! for AVX2 where the processor has it, with the same results bit for bit
-//! ([`has_avx2`]). Past [`max_bad`] bad trials g is thinned ([`thin`]):
+//! ([`crate::numeric::has_avx2`]). Past [`max_bad`] bad trials g is thinned ([`thin`]):
 //! 2048 up to 8 dimensions, fewer beyond, as kernels times dimensions set
 //! the cost. With two objectives the split sorts only the points that the
 //! fronts of the latest 1024 leave ([`pareto_best_2d`]), about O(N), not
@@ -472,14 +472,14 @@ impl Parzen {
     /// bandwidth, nothing beside a log density's scale.
     fn log_pdf(&self, x: &[f64], scratch: &mut [f64]) -> f64 {
         #[cfg(target_arch = "x86_64")]
-        if has_avx2() {
+        if crate::numeric::has_avx2() {
             // SAFETY: the processor has AVX2.
             return unsafe { self.log_pdf_avx2(x, scratch) };
         }
         self.log_pdf_here(x, scratch)
     }
 
-    /// [`Parzen::log_pdf_here`] compiled for AVX2 (see [`has_avx2`]).
+    /// [`Parzen::log_pdf_here`] compiled for AVX2 (see [`crate::numeric::has_avx2`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn log_pdf_avx2(&self, x: &[f64], scratch: &mut [f64]) -> f64 {
@@ -615,14 +615,14 @@ impl Shape {
     /// from `base`, their slopes 2 h c.
     fn fill(&self, centres: &[f64], base: &mut [f64], slopes: &mut [f64]) {
         #[cfg(target_arch = "x86_64")]
-        if has_avx2() {
+        if crate::numeric::has_avx2() {
             // SAFETY: the processor has AVX2.
             return unsafe { self.fill_avx2(centres, base, slopes) };
         }
         self.fill_here(centres, base, slopes)
     }
 
-    /// [`Shape::fill_here`] compiled for AVX2 (see [`has_avx2`]).
+    /// [`Shape::fill_here`] compiled for AVX2 (see [`crate::numeric::has_avx2`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn fill_avx2(&self, centres: &[f64], base: &mut [f64], slopes: &mut [f64]) {
@@ -646,17 +646,6 @@ impl Shape {
             *s = 2.0 * self.half_precision * c;
         }
     }
-}
-
-/// Whether the two hot loops, the kernels' constants and the log density,
-/// run compiled for AVX2: four lanes instead of SSE2's two. Only AVX2 is
-/// enabled, not fused multiply-add, and every lane does the same IEEE
-/// operations in the same order as the portable code (the reductions run
-/// in four explicit lanes either way), so the results are the same bit for
-/// bit on every x86-64 processor (`simd_and_portable_loops_agree`).
-#[cfg(target_arch = "x86_64")]
-fn has_avx2() -> bool {
-    std::arch::is_x86_feature_detected!("avx2")
 }
 
 /// The log of the mass in [0, 1] of a normal of mean mu in [0, 1] and
