@@ -158,6 +158,11 @@ const PROXIMAL: f64 = 1e-3;
 /// Rows enter the QP where |S| is at least this fraction of the way from 1
 /// to M_s at the current gains (|S| ~ 1 wherever the loop gain is small).
 const ACTIVE_FRACTION: f64 = 0.5;
+/// How far back toward the current gains a rejected QP point is searched
+/// for more violated rows: 2^-30 of the step at most (each halving one
+/// pass over the grid; the search stops at the first point that adds no
+/// row).
+const BACK_OFF_HALVINGS: usize = 30;
 
 /// Tune the speed PI of a plant (a closed-form one or the drive's own loop).
 pub fn tune_plant(plant: &impl SpeedLoop, target: &TuneTarget) -> Result<TunedGains, TuneError> {
@@ -226,11 +231,46 @@ pub(super) fn tune_plant_within(
                 budget.check()?;
                 let next = qp_step(&active, y, kp_scale, ki_scale, target.ms)?;
                 qp_solves += 1;
-                let (kp1, ki1) = (next[0] * kp_scale, next[1] * ki_scale);
-                let violated: Vec<usize> = (0..grid.len())
-                    .filter(|&i| !is_row[i] && grid[i].sensitivity(kp1, ki1) > target.ms)
-                    .collect();
+                // The rows the true bound rejects at the QP's point, and
+                // at the points halfway, a quarter, ... of the way back to
+                // the current gains, until one adds none: a long step (the
+                // first from the small start ends at k_i = 1000, where
+                // only the proximal term stops it) lands far past the
+                // rows that bound it, and the rows violated out there
+                // alone bring the next solve only part of the way back
+                // (seven solves, 2 to 284 rows, for the paper drive's
+                // first step; two with the rows on the way).
+                // Measured on the sampled drive at helix 12-28 deg (60
+                // tunes): 16.3 QPs and 10.88 ms a tune before, 13.4 and
+                // 10.16 ms with them; the tuned gains the same to 2e-13.
+                let violated_at = |z: [f64; 2], is_row: &[bool]| -> Vec<usize> {
+                    let (kp1, ki1) = (z[0] * kp_scale, z[1] * ki_scale);
+                    (0..grid.len())
+                        .filter(|&i| !is_row[i] && grid[i].sensitivity(kp1, ki1) > target.ms)
+                        .collect()
+                };
+                let mut violated = violated_at(next, &is_row);
+                if !violated.is_empty() {
+                    let mut on_the_way = is_row.clone();
+                    for &i in &violated {
+                        on_the_way[i] = true;
+                    }
+                    let mut tau = 0.5;
+                    for _ in 0..BACK_OFF_HALVINGS {
+                        let z = [y[0] + tau * (next[0] - y[0]), y[1] + tau * (next[1] - y[1])];
+                        let closer = violated_at(z, &on_the_way);
+                        if closer.is_empty() {
+                            break;
+                        }
+                        for &i in &closer {
+                            on_the_way[i] = true;
+                        }
+                        violated.extend(closer);
+                        tau *= 0.5;
+                    }
+                }
                 if violated.is_empty() {
+                    let (kp1, ki1) = (next[0] * kp_scale, next[1] * ki_scale);
                     // The subset's feasible set is not the convex inner
                     // approximation of the full one: a long step could land in
                     // another, unstable, component of {|S| <= M_s}. Keep it only
