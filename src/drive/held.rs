@@ -45,10 +45,10 @@
 //! by side by `cargo bench --bench servo` (README).
 
 use super::integrate::{PLANT, PLANT_STATES as P};
-use super::model::{Inputs, Physics, State};
+use super::model::{Inputs, Physics, State, Turns};
 use super::params::DriveModel;
 use crate::motor::transforms::Dq;
-use crate::numeric::{phi_propagators, Turning};
+use crate::numeric::phi_propagators;
 use nalgebra::DMatrix;
 
 /// The forcing inputs: reluctance torque, mesh force, load force, speed
@@ -72,13 +72,6 @@ mod px {
     pub const I_Q: usize = 9;
 }
 
-/// The angles whose sines an evaluation needs, each turned from its last
-/// value: the meshing error's shaft and mesh terms, the electrical angle.
-#[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct Turns {
-    mesh: [Turning; 2],
-    electrical: Turning,
-}
 
 impl DriveModel {
     /// The six forcing inputs n(x, t) of the plant under the held voltage

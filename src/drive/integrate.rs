@@ -12,7 +12,10 @@
 //!   a       = x_n + P1 f(x_n, t_n)
 //!   x_{n+1} = x_n + M0 f(x_n, t_n) + P2 f(a, t_n + h),  M0 = P1 - P2 - P2 A P1,
 //! (P1 = h phi_1(hA), P2 = h phi_2(hA)): two evaluations and three 13 x 13
-//! products a step instead of five (measured: see the bench).
+//! products a step instead of five (measured: see the bench). The time
+//! loop's evaluations turn the meshing error's and the dead time's sines
+//! from the last evaluation's ([`Etd2::step_turned`]) instead of computing
+//! them afresh.
 //! Local error O(h^3) in the slow forcing; no stability limit from the
 //! stiff linear modes. The step is fixed (the propagators are built once,
 //! 3 x 13 x 13 matrices from one augmented exponential); its accuracy is
@@ -22,7 +25,7 @@
 //! [`rk4`]: the classical explicit method, the reference at 1 us (stable
 //! below about 6.9 us because of the 64 kHz mode).
 
-use super::model::{Inputs, Physics, State, STATES};
+use super::model::{Inputs, Physics, State, Turns, STATES};
 use super::params::DriveModel;
 use crate::numeric::phi_propagators;
 use nalgebra::{DMatrix, SMatrix};
@@ -78,6 +81,25 @@ impl Etd2 {
     #[inline(always)]
     pub fn step(&self, model: &DriveModel, x: &State, t: f64, inputs: &Inputs) -> State {
         self.step_with(model, x, t, inputs, Physics::Full)
+    }
+
+    /// [`Self::step`] with the meshing error's and the dead time's sines
+    /// turned from the last evaluation's (`turns`, carried from step to
+    /// step: [`DriveModel::derivative_turned`]): the continuous time
+    /// loop's step.
+    #[inline(always)]
+    pub(crate) fn step_turned(
+        &self,
+        model: &DriveModel,
+        x: &State,
+        t: f64,
+        inputs: &Inputs,
+        turns: &mut Turns,
+    ) -> State {
+        let f0 = model.derivative_turned(x, t, inputs, turns);
+        let a = x + self.p1 * f0;
+        let f1 = model.derivative_turned(&a, t + self.step_s, inputs, turns);
+        x + self.m0 * f0 + self.p2 * f1
     }
 
     /// One step of the model evaluated as `physics` says (the held

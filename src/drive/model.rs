@@ -25,6 +25,7 @@ use super::params::DriveModel;
 use super::servo::{Feedback, PositionLoop};
 use crate::motor::transforms::Dq;
 use crate::motor::DeadTime;
+use crate::numeric::Turning;
 use nalgebra::SVector;
 
 pub const STATES: usize = 13;
@@ -231,12 +232,38 @@ pub enum Physics {
     LinearPlant,
 }
 
+/// The angles whose sines an evaluation needs, each turned from its last
+/// value ([`Turning`]): the meshing error's shaft and mesh terms, the
+/// electrical angle (the dead time's).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Turns {
+    pub(crate) mesh: [Turning; 2],
+    pub(crate) electrical: Turning,
+}
+
 impl DriveModel {
     /// dx/dt at time t. `Physics::Full` is the model; `Physics::Linear` its
     /// linear time-invariant part.
     #[inline(always)]
     pub fn derivative(&self, x: &State, t: f64, inputs: &Inputs, physics: Physics) -> State {
         self.evaluate(x, t, inputs, physics).0
+    }
+
+    /// The model's dx/dt (`Physics::Full`) with the meshing error's and the
+    /// dead time's sines turned from the last evaluation's (`turns`)
+    /// instead of computed afresh: the continuous time loop's, whose
+    /// evaluations follow each other a step apart. Equal to
+    /// [`Self::derivative`] to a few units in the last place of each sine
+    /// (tested below).
+    #[inline(always)]
+    pub(crate) fn derivative_turned(
+        &self,
+        x: &State,
+        t: f64,
+        inputs: &Inputs,
+        turns: &mut Turns,
+    ) -> State {
+        self.evaluate_in(x, t, inputs, Physics::Full, Some(turns)).0
     }
 
     /// Physical outputs at a state.
@@ -266,6 +293,19 @@ impl DriveModel {
 
     #[inline(always)]
     fn evaluate(&self, x: &State, t: f64, inputs: &Inputs, physics: Physics) -> (State, Observed) {
+        self.evaluate_in(x, t, inputs, physics, None)
+    }
+
+    /// [`Self::evaluate`] with the sines turned where `turns` is given.
+    #[inline(always)]
+    fn evaluate_in(
+        &self,
+        x: &State,
+        t: f64,
+        inputs: &Inputs,
+        physics: Physics,
+        mut turns: Option<&mut Turns>,
+    ) -> (State, Observed) {
         use ix::*;
         let full = matches!(physics, Physics::Full | Physics::Held(_));
         let d = &self.drive;
@@ -290,7 +330,14 @@ impl DriveModel {
         let (k_n, e, e_rate) = if full {
             let phase = k.phase_per_rad * theta_g;
             let (e, slope) = if inputs.mesh_error {
-                self.meshing_error_at(theta_g, |m, theta| m.error_and_slope(theta))
+                match turns.as_deref_mut() {
+                    Some(turns) => self.meshing_error_at(
+                        theta_g,
+                        #[inline(always)]
+                        |m, theta| m.error_and_slope_turned(theta, &mut turns.mesh),
+                    ),
+                    None => self.meshing_error_at(theta_g, |m, theta| m.error_and_slope(theta)),
+                }
             } else {
                 (0.0, 0.0)
             };
@@ -366,7 +413,10 @@ impl DriveModel {
         let theta_e = motor.pole_pairs as f64 * theta_m;
         let applied = match (&inputs.dead_time, full) {
             (Some(dt), true) => {
-                let err = dt.voltage_error_dq(current, theta_e);
+                let err = match turns {
+                    Some(turns) => dt.voltage_error_dq_turned(current, theta_e, &mut turns.electrical),
+                    None => dt.voltage_error_dq(current, theta_e),
+                };
                 Dq {
                     d: voltage.d + err.d,
                     q: voltage.q + err.q,
@@ -523,5 +573,57 @@ impl DriveModel {
             + 0.5 * m.reducer_stiffness_n_m_per_rad * x[TWIST].powi(2)
             + 0.5 * k_n * self.cos_alpha_n * x[MESH].powi(2)
             + 0.5 * m.support_stiffness_n_per_m * x[SUPPORT].powi(2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::drive::FeedDrive;
+
+    /// The turned evaluation is the model's: along a run's angles (the
+    /// command advancing 100 us an evaluation, each sine turned from the
+    /// last) and across jumps that renew the anchors, with the meshing
+    /// error, dead time, friction and a load, on the paper pinion and the
+    /// real rack, every rate equals the fresh evaluation's to 1e-12 of that
+    /// rate's size over the run (the sines differ by a few units in the
+    /// last place; a wrong angle or term would be of order one).
+    #[test]
+    fn turned_sines_give_the_models_derivative() {
+        for drive in [FeedDrive::paper(), FeedDrive::paper_rack()] {
+            let model = drive.model().unwrap();
+            let mut sc = crate::drive::CoupledScenario::paper();
+            sc.load_steps = vec![(0.05, 120.0)];
+            let mut inputs = sc.inputs(&model);
+            inputs.dead_time = Some(DeadTime::new(6.2));
+            let mut seed = 11u64;
+            let mut next = move || {
+                seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+            };
+            let scale = [80.0, 0.01, 0.0, 1e-4, 0.05, 3e-6, 1e-3, 1e-6, 1e-3, 3.0, 20.0, 0.0, 0.0];
+            let mut turns = Turns::default();
+            let (mut fresh, mut turned) = (Vec::new(), Vec::new());
+            for k in 0..3000 {
+                // Every 500th evaluation jumps the lag by up to a radian.
+                let jump = if k % 500 == 499 { 1.0 } else { 1e-3 };
+                let mut x = State::from_fn(|i, _| scale[i] * next());
+                x[ix::LAG] *= jump / 1e-2;
+                let t = 1e-4 * k as f64;
+                fresh.push(model.derivative(&x, t, &inputs, Physics::Full));
+                turned.push(model.derivative_turned(&x, t, &inputs, &mut turns));
+            }
+            for row in 0..STATES {
+                let size = fresh.iter().map(|f| f[row].abs()).fold(0.0, f64::max);
+                for (k, (a, b)) in fresh.iter().zip(&turned).enumerate() {
+                    assert!(
+                        (a[row] - b[row]).abs() <= 1e-12 * size,
+                        "row {row}, evaluation {k}: {} vs {} (size {size})",
+                        a[row],
+                        b[row]
+                    );
+                }
+            }
+        }
     }
 }

@@ -13,7 +13,7 @@
 
 use super::held::Etd2Held;
 use super::integrate::{rk4, rk4_held, Etd2, Etd2Plant, EtdAb2};
-use super::model::{ix, Inputs, Profile, SpeedProfile, State};
+use super::model::{ix, Inputs, Profile, SpeedProfile, State, Turns};
 use super::motion::{following_scores, FollowingScores, Motion, MotionSpec};
 use super::params::DriveModel;
 use super::servo::{Command, Control, Digital, Measured, Plant};
@@ -382,12 +382,14 @@ fn coupled(
     let inputs = scenario.inputs(model);
     let h = scenario.method.step_s();
     enum Stepper {
-        Etd2(Box<Etd2>),
+        Etd2(Box<Etd2>, Turns),
         EtdAb2(Box<EtdAb2>),
         Rk4,
     }
     let mut stepper = match scenario.method {
-        Method::Etd2 { step_s } => Stepper::Etd2(Box::new(Etd2::new(model, step_s))),
+        Method::Etd2 { step_s } => {
+            Stepper::Etd2(Box::new(Etd2::new(model, step_s)), Turns::default())
+        }
         Method::EtdAb2 { step_s } => Stepper::EtdAb2(Box::new(EtdAb2::new(model, step_s))),
         Method::Rk4 { .. } => Stepper::Rk4,
     };
@@ -401,7 +403,7 @@ fn coupled(
         #[inline(always)]
         |_, t, x| {
             *x = match &mut stepper {
-                Stepper::Etd2(e) => e.step(model, x, t, &inputs),
+                Stepper::Etd2(e, turns) => e.step_turned(model, x, t, &inputs, turns),
                 Stepper::EtdAb2(e) => e.step(model, x, t, &inputs),
                 Stepper::Rk4 => rk4(model, x, t, h, &inputs),
             }

@@ -72,10 +72,14 @@ pub const TURN_MAX_RAD: f64 = 0.25;
 /// In the sampled paper run (one call a 62.5 us step) the mesh angle
 /// moves about 2.9e-3 rad a call at 50 mm/s, so one fresh evaluation
 /// serves about 85 calls, and the electrical angle about 25; at the
-/// model's top motor speed, about 7 and 2.
+/// model's top motor speed, about 7 and 2. The continuous run's ETD2
+/// turns them too (two calls a 100 us step, half a step apart).
 ///
 /// Measured on the sampled 10 s paper run (cargo bench --bench servo):
-/// see the README's bench section for the step it is part of.
+/// see the README's bench section for the step it is part of. On the
+/// continuous paper run with dead time (`feedopt simulate --scenario
+/// paper-coupled --dead-time-v 6.2`, 2-core AMD EPYC): the run's own
+/// `wall_ms` 41.1 ms with every sine afresh, 37.4 turned.
 #[derive(Debug, Clone, Copy)]
 pub struct Turning {
     anchor: f64,
