@@ -319,7 +319,6 @@ impl OrderFit {
     }
 
     /// The orders of one signal (its samples over the window).
-    /// The orders of one signal (its samples over the window).
     pub fn lines(&self, signal: &[f64]) -> Vec<OrderLine> {
         self.analyse(signal).0
     }
