@@ -97,9 +97,9 @@ impl Etd2 {
         turns: &mut Turns,
     ) -> State {
         let f0 = model.derivative_turned(x, t, inputs, turns);
-        let a = x + self.p1 * f0;
+        let a = x + mat_vec(&self.p1, &f0);
         let f1 = model.derivative_turned(&a, t + self.step_s, inputs, turns);
-        x + self.m0 * f0 + self.p2 * f1
+        x + mat_vec(&self.m0, &f0) + mat_vec(&self.p2, &f1)
     }
 
     /// One step of the model evaluated as `physics` says (the held
@@ -119,6 +119,26 @@ impl Etd2 {
         let f1 = model.derivative(&a, t + self.step_s, inputs, physics);
         x + self.m0 * f0 + self.p2 * f1
     }
+}
+
+/// m v column by column, as nalgebra's product does it (the first column
+/// times its entry, then each next one added), so the same numbers to the
+/// bit, but inlined into the time loop, and so compiled for AVX2 in its
+/// AVX2 build (nalgebra's own product is a baseline function call).
+/// Measured on the continuous paper run with dead time (2-core AMD EPYC,
+/// 12 runs alternated with nalgebra's): `wall_ms` median 42.07 -> 39.70
+/// (fastest 39.34 -> 37.82), every output the same. (At the baseline,
+/// before the AVX2 build, the same loop was slower than nalgebra's.)
+#[inline(always)]
+fn mat_vec(m: &Mat, v: &State) -> State {
+    let mut y = m.column(0) * v[0];
+    for j in 1..STATES {
+        let c = v[j];
+        for i in 0..STATES {
+            y[i] += m[(i, j)] * c;
+        }
+    }
+    y
 }
 
 /// The states a sampled controller's plant has: all but the three PI
