@@ -32,8 +32,9 @@
 //! Against the dense step: one forcing evaluation a step instead of two,
 //! one 10 x 16 and one 10 x 6 product instead of three 10 x 10 ones,
 //! evaluations that skip the linear part's arithmetic, and the meshing
-//! error's and the dead time's sines turned from the last evaluation's
-//! ([`Turning`]) instead of computed afresh. Against RK4 inside each
+//! error's and the dead time's sines turned by angle addition from an
+//! anchor ([`Turning`](crate::numeric::Turning)) instead of computed
+//! afresh. Against RK4 inside each
 //! period (tests/simulate.rs, which assert issue 3's bounds: TE RMS 0.5 %,
 //! the mesh line 1 %, acceleration lines below 1 kHz 2 %) the forcing step
 //! measured 1e-7 in TE RMS and at most 0.6 % in the acceleration lines on
@@ -71,7 +72,6 @@ mod px {
     pub const I_D: usize = 8;
     pub const I_Q: usize = 9;
 }
-
 
 impl DriveModel {
     /// The six forcing inputs n(x, t) of the plant under the held voltage

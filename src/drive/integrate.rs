@@ -14,8 +14,9 @@
 //! (P1 = h phi_1(hA), P2 = h phi_2(hA)): two evaluations and three 13 x 13
 //! products a step instead of five (measured: see the bench). The time
 //! loop's evaluations turn the meshing error's and the dead time's sines
-//! from the last evaluation's ([`Etd2::step_turned`]) instead of computing
-//! them afresh.
+//! by angle addition from an anchor the evaluations share
+//! ([`Etd2::step_turned`], [`crate::numeric::Turning`]) instead of
+//! computing them afresh.
 //! Local error O(h^3) in the slow forcing; no stability limit from the
 //! stiff linear modes. The step is fixed (the propagators are built once,
 //! 3 x 13 x 13 matrices from one augmented exponential); its accuracy is
@@ -84,7 +85,7 @@ impl Etd2 {
     }
 
     /// [`Self::step`] with the meshing error's and the dead time's sines
-    /// turned from the last evaluation's (`turns`, carried from step to
+    /// turned from an anchor (`turns`, carried from step to
     /// step: [`DriveModel::derivative_turned`]): the continuous time
     /// loop's step.
     #[inline(always)]
@@ -124,7 +125,8 @@ impl Etd2 {
 /// m v column by column, as nalgebra's product does it (the first column
 /// times its entry, then each next one added), so the same numbers to the
 /// bit, but inlined into the time loop, and so compiled for AVX2 in its
-/// AVX2 build (nalgebra's own product is a baseline function call).
+/// AVX2 build (the profile showed nalgebra's product as a call into
+/// baseline code, not inlined).
 /// Measured on the continuous paper run with dead time (2-core AMD EPYC,
 /// 12 runs alternated with nalgebra's): `wall_ms` median 42.07 -> 39.70
 /// (fastest 39.34 -> 37.82), every output the same. (At the baseline,

@@ -250,11 +250,11 @@ impl DriveModel {
     }
 
     /// The model's dx/dt (`Physics::Full`) with the meshing error's and the
-    /// dead time's sines turned from the last evaluation's (`turns`)
-    /// instead of computed afresh: the continuous time loop's, whose
-    /// evaluations follow each other a step apart. Equal to
-    /// [`Self::derivative`] to a few units in the last place of each sine
-    /// (tested below).
+    /// dead time's sines turned by angle addition from an anchor the
+    /// evaluations share (`turns`, [`Turning`]) instead of computed
+    /// afresh: the continuous time loop's, whose evaluations move the
+    /// angles little. Equal to [`Self::derivative`] to a few units in the
+    /// last place of each sine (tested below).
     #[inline(always)]
     pub(crate) fn derivative_turned(
         &self,
@@ -414,7 +414,9 @@ impl DriveModel {
         let applied = match (&inputs.dead_time, full) {
             (Some(dt), true) => {
                 let err = match turns {
-                    Some(turns) => dt.voltage_error_dq_turned(current, theta_e, &mut turns.electrical),
+                    Some(turns) => {
+                        dt.voltage_error_dq_turned(current, theta_e, &mut turns.electrical)
+                    }
                     None => dt.voltage_error_dq(current, theta_e),
                 };
                 Dq {
@@ -601,7 +603,9 @@ mod tests {
                 seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
                 (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
             };
-            let scale = [80.0, 0.01, 0.0, 1e-4, 0.05, 3e-6, 1e-3, 1e-6, 1e-3, 3.0, 20.0, 0.0, 0.0];
+            let scale = [
+                80.0, 0.01, 0.0, 1e-4, 0.05, 3e-6, 1e-3, 1e-6, 1e-3, 3.0, 20.0, 0.0, 0.0,
+            ];
             let mut turns = Turns::default();
             let (mut fresh, mut turned) = (Vec::new(), Vec::new());
             for k in 0..3000 {
@@ -613,6 +617,17 @@ mod tests {
                 fresh.push(model.derivative(&x, t, &inputs, Physics::Full));
                 turned.push(model.derivative_turned(&x, t, &inputs, &mut turns));
             }
+            // The turned sines are in use: they round differently from the
+            // fresh ones in about a third of the evaluations (870 and 975
+            // of 3000 here; a path that fell back to fresh sines, e.g.
+            // turns not carried between calls, gives every rate to the
+            // bit: 0).
+            let differing = fresh.iter().zip(&turned).filter(|(a, b)| a != b).count();
+            assert!(
+                differing * 10 > fresh.len(),
+                "{differing} of {} evaluations differ from the fresh sines'",
+                fresh.len()
+            );
             for row in 0..STATES {
                 let size = fresh.iter().map(|f| f[row].abs()).fold(0.0, f64::max);
                 for (k, (a, b)) in fresh.iter().zip(&turned).enumerate() {

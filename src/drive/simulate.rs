@@ -50,7 +50,7 @@ impl Method {
 #[serde(rename_all = "snake_case")]
 pub enum PlantStep {
     /// In forcing form ([`Etd2Held`]): one 10 x 16 and one 10 x 6 product
-    /// a step, the sines turned from the last evaluation's. The default.
+    /// a step, the sines turned from an anchor ([`crate::numeric::Turning`]). The default.
     #[default]
     Forcing,
     /// With three dense 10 x 10 products and every sine afresh
@@ -357,7 +357,9 @@ pub fn without_wide_loops<R>(f: impl FnOnce() -> R) -> R {
 /// the baseline build ([`crate::numeric::has_avx2`]; tests/simulate.rs). Measured on the 2-core AMD EPYC
 /// (`cargo bench --bench trial`, both in one run, two runs): the sampled
 /// grid trial's simulation 30.95 / 31.93 ms at the baseline, 21.32 / 21.82
-/// ms here (the continuous run's gains little: 37.4 against 36.5 ms).
+/// ms here; the continuous paper run (`cargo bench --bench simulate`, one
+/// run, its products inlined since, `integrate::mat_vec`) 34.1 ms at the
+/// baseline, 27.2 here.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn coupled_avx2(

@@ -73,7 +73,8 @@ pub const TURN_MAX_RAD: f64 = 0.25;
 /// moves about 2.9e-3 rad a call at 50 mm/s, so one fresh evaluation
 /// serves about 85 calls, and the electrical angle about 25; at the
 /// model's top motor speed, about 7 and 2. The continuous run's ETD2
-/// turns them too (two calls a 100 us step, half a step apart).
+/// turns them too: two calls a step, at t_n and at t_n + h (the predicted
+/// state), whose angle the next step's first call nearly repeats.
 ///
 /// Measured on the sampled 10 s paper run (cargo bench --bench servo):
 /// see the README's bench section for the step it is part of. On the
