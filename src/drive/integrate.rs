@@ -97,10 +97,7 @@ impl Etd2 {
         inputs: &Inputs,
         turns: &mut Turns,
     ) -> State {
-        let f0 = model.derivative_turned(x, t, inputs, turns);
-        let a = x + mat_vec(&self.p1, &f0);
-        let f1 = model.derivative_turned(&a, t + self.step_s, inputs, turns);
-        x + mat_vec(&self.m0, &f0) + mat_vec(&self.p2, &f1)
+        self.step_by(x, t, |x, t| model.derivative_turned(x, t, inputs, turns))
     }
 
     /// One step of the model evaluated as `physics` says (the held
@@ -115,10 +112,16 @@ impl Etd2 {
         inputs: &Inputs,
         physics: Physics,
     ) -> State {
-        let f0 = model.derivative(x, t, inputs, physics);
-        let a = x + self.p1 * f0;
-        let f1 = model.derivative(&a, t + self.step_s, inputs, physics);
-        x + self.m0 * f0 + self.p2 * f1
+        self.step_by(x, t, |x, t| model.derivative(x, t, inputs, physics))
+    }
+
+    /// The ETD2RK step with the derivative `f(x, t)`: every step above.
+    #[inline(always)]
+    fn step_by(&self, x: &State, t: f64, mut f: impl FnMut(&State, f64) -> State) -> State {
+        let f0 = f(x, t);
+        let a = x + mat_vec(&self.p1, &f0);
+        let f1 = f(&a, t + self.step_s);
+        x + mat_vec(&self.m0, &f0) + mat_vec(&self.p2, &f1)
     }
 }
 

@@ -232,9 +232,11 @@ pub enum Physics {
     LinearPlant,
 }
 
-/// The angles whose sines an evaluation needs, each turned from its last
-/// value ([`Turning`]): the meshing error's shaft and mesh terms, the
-/// electrical angle (the dead time's).
+/// The angles whose sines an evaluation needs, each turned by angle
+/// addition from its anchor ([`Turning`]): the meshing error's shaft and
+/// mesh terms, the electrical angle (the dead time's). A fresh one (no
+/// anchor yet) computes every sine afresh, to the bit as
+/// [`crate::numeric::sin_cos`] does.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Turns {
     pub(crate) mesh: [Turning; 2],
@@ -263,7 +265,7 @@ impl DriveModel {
         inputs: &Inputs,
         turns: &mut Turns,
     ) -> State {
-        self.evaluate_in(x, t, inputs, Physics::Full, Some(turns)).0
+        self.evaluate_in(x, t, inputs, Physics::Full, turns).0
     }
 
     /// Physical outputs at a state.
@@ -293,10 +295,11 @@ impl DriveModel {
 
     #[inline(always)]
     fn evaluate(&self, x: &State, t: f64, inputs: &Inputs, physics: Physics) -> (State, Observed) {
-        self.evaluate_in(x, t, inputs, physics, None)
+        // Fresh turns: every sine afresh.
+        self.evaluate_in(x, t, inputs, physics, &mut Turns::default())
     }
 
-    /// [`Self::evaluate`] with the sines turned where `turns` is given.
+    /// [`Self::evaluate`] with the sines turned from `turns`' anchors.
     #[inline(always)]
     fn evaluate_in(
         &self,
@@ -304,7 +307,7 @@ impl DriveModel {
         t: f64,
         inputs: &Inputs,
         physics: Physics,
-        mut turns: Option<&mut Turns>,
+        turns: &mut Turns,
     ) -> (State, Observed) {
         use ix::*;
         let full = matches!(physics, Physics::Full | Physics::Held(_));
@@ -330,14 +333,11 @@ impl DriveModel {
         let (k_n, e, e_rate) = if full {
             let phase = k.phase_per_rad * theta_g;
             let (e, slope) = if inputs.mesh_error {
-                match turns.as_deref_mut() {
-                    Some(turns) => self.meshing_error_at(
-                        theta_g,
-                        #[inline(always)]
-                        |m, theta| m.error_and_slope_turned(theta, &mut turns.mesh),
-                    ),
-                    None => self.meshing_error_at(theta_g, |m, theta| m.error_and_slope(theta)),
-                }
+                self.meshing_error_at(
+                    theta_g,
+                    #[inline(always)]
+                    |m, theta| m.error_and_slope_turned(theta, &mut turns.mesh),
+                )
             } else {
                 (0.0, 0.0)
             };
@@ -413,12 +413,7 @@ impl DriveModel {
         let theta_e = motor.pole_pairs as f64 * theta_m;
         let applied = match (&inputs.dead_time, full) {
             (Some(dt), true) => {
-                let err = match turns {
-                    Some(turns) => {
-                        dt.voltage_error_dq_turned(current, theta_e, &mut turns.electrical)
-                    }
-                    None => dt.voltage_error_dq(current, theta_e),
-                };
+                let err = dt.voltage_error_dq_turned(current, theta_e, &mut turns.electrical);
                 Dq {
                     d: voltage.d + err.d,
                     q: voltage.q + err.q,
@@ -608,26 +603,52 @@ mod tests {
             ];
             let mut turns = Turns::default();
             let (mut fresh, mut turned) = (Vec::new(), Vec::new());
-            for k in 0..3000 {
-                // Every 500th evaluation jumps the lag by up to a radian.
-                let jump = if k % 500 == 499 { 1.0 } else { 1e-3 };
+            let (calls, jumps_every, dt) = (3000, 500, 1e-4);
+            let mut renewals = 0;
+            for k in 0..calls {
+                // Every 500th evaluation jumps the lag by up to a radian;
+                // else the lag is within 1e-3 rad.
+                let jump = if k % jumps_every == jumps_every - 1 {
+                    1.0
+                } else {
+                    1e-3
+                };
                 let mut x = State::from_fn(|i, _| scale[i] * next());
                 x[ix::LAG] *= jump / 1e-2;
-                let t = 1e-4 * k as f64;
+                let t = dt * k as f64;
                 fresh.push(model.derivative(&x, t, &inputs, Physics::Full));
+                let before = turns.electrical.anchor_rad().to_bits();
                 turned.push(model.derivative_turned(&x, t, &inputs, &mut turns));
+                renewals += usize::from(turns.electrical.anchor_rad().to_bits() != before);
             }
-            // The turned sines are in use: they round differently from the
-            // fresh ones in about a third of the evaluations (870 and 975
-            // of 3000 here; a path that fell back to fresh sines, e.g.
-            // turns not carried between calls, gives every rate to the
-            // bit: 0).
-            let differing = fresh.iter().zip(&turned).filter(|(a, b)| a != b).count();
+            // The turns are carried, not taken afresh: between jumps the
+            // electrical angle p (theta_ref - lag) moves at most
+            // p (the command's largest move a call + 2e-3) a call, so an
+            // anchor serves at least TURN_MAX_RAD / that many calls; each
+            // jump renews at most twice (to the far angle and back). Turns
+            // taken afresh would renew at every call.
+            let p = model.drive.motor.pole_pairs as f64;
+            let command_move = (1..calls)
+                .map(|k| {
+                    (inputs.speed.angle(dt * k as f64) - inputs.speed.angle(dt * (k - 1) as f64))
+                        .abs()
+                })
+                .fold(0.0, f64::max);
+            let per_call = p * (command_move + 2e-3);
+            let span = (crate::numeric::TURN_MAX_RAD / per_call).floor() as usize;
             assert!(
-                differing * 10 > fresh.len(),
-                "{differing} of {} evaluations differ from the fresh sines'",
-                fresh.len()
+                span >= 2,
+                "the test's angles move too fast to turn: {per_call} rad a call"
             );
+            let bound = calls / span + 1 + 2 * (calls / jumps_every);
+            assert!(
+                renewals <= bound,
+                "{renewals} renewals of the electrical anchor in {calls} calls (at most {bound})"
+            );
+            // And the turned path is the one taken: a sine turned from an
+            // anchor rounds unlike a fresh one somewhere (fresh turns give
+            // every rate to the bit).
+            assert!(fresh.iter().zip(&turned).any(|(a, b)| a != b));
             for row in 0..STATES {
                 let size = fresh.iter().map(|f| f[row].abs()).fold(0.0, f64::max);
                 for (k, (a, b)) in fresh.iter().zip(&turned).enumerate() {

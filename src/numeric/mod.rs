@@ -8,7 +8,7 @@ use nalgebra::DMatrix;
 
 mod trig;
 use std::sync::OnceLock;
-pub use trig::{sin_cos, Turning};
+pub use trig::{sin_cos, Turning, TURN_MAX_RAD};
 
 /// Whether this processor has AVX2, for the loops compiled twice (the
 /// time loop, the TPE sampler's densities): the AVX2 build is taken where

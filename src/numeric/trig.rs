@@ -95,6 +95,13 @@ impl Default for Turning {
 }
 
 impl Turning {
+    /// The angle the sines are turned from (NaN before the first call),
+    /// for the tests of its users.
+    #[cfg(test)]
+    pub(crate) fn anchor_rad(&self) -> f64 {
+        self.anchor
+    }
+
     /// No anchor yet: the first call takes one.
     pub const fn new() -> Self {
         Self {

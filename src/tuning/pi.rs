@@ -243,31 +243,28 @@ pub(super) fn tune_plant_within(
                 // Measured on the sampled drive at helix 12-28 deg (60
                 // tunes): 16.3 QPs and 10.88 ms a tune before, 13.4 and
                 // 10.16 ms with them; the tuned gains the same to 2e-13.
-                let violated_at = |z: [f64; 2], is_row: &[bool]| -> Vec<usize> {
+                // Rows join `is_row` as they are found; `violated` keeps
+                // the order they were found in.
+                let mut violated = Vec::new();
+                let mut tau = 1.0;
+                for halving in 0..=BACK_OFF_HALVINGS {
+                    let z = if halving == 0 {
+                        next
+                    } else {
+                        [y[0] + tau * (next[0] - y[0]), y[1] + tau * (next[1] - y[1])]
+                    };
                     let (kp1, ki1) = (z[0] * kp_scale, z[1] * ki_scale);
-                    (0..grid.len())
-                        .filter(|&i| !is_row[i] && grid[i].sensitivity(kp1, ki1) > target.ms)
-                        .collect()
-                };
-                let mut violated = violated_at(next, &is_row);
-                if !violated.is_empty() {
-                    let mut on_the_way = is_row.clone();
-                    for &i in &violated {
-                        on_the_way[i] = true;
-                    }
-                    let mut tau = 0.5;
-                    for _ in 0..BACK_OFF_HALVINGS {
-                        let z = [y[0] + tau * (next[0] - y[0]), y[1] + tau * (next[1] - y[1])];
-                        let closer = violated_at(z, &on_the_way);
-                        if closer.is_empty() {
-                            break;
+                    let found = violated.len();
+                    for (i, p) in grid.iter().enumerate() {
+                        if !is_row[i] && p.sensitivity(kp1, ki1) > target.ms {
+                            is_row[i] = true;
+                            violated.push(i);
                         }
-                        for &i in &closer {
-                            on_the_way[i] = true;
-                        }
-                        violated.extend(closer);
-                        tau *= 0.5;
                     }
+                    if violated.len() == found {
+                        break;
+                    }
+                    tau *= 0.5;
                 }
                 if violated.is_empty() {
                     let (kp1, ki1) = (next[0] * kp_scale, next[1] * ki_scale);
@@ -282,10 +279,7 @@ pub(super) fn tune_plant_within(
                     is_row.fill(true);
                     continue;
                 }
-                for i in violated {
-                    is_row[i] = true;
-                    active.push(grid[i]);
-                }
+                active.extend(violated.iter().map(|&i| grid[i]));
             };
             iterations += 1;
             let step = ((next[0] - y[0]).powi(2) + (next[1] - y[1]).powi(2)).sqrt();
