@@ -21,9 +21,12 @@ fn cpu_s(pid: u32) -> Option<f64> {
 #[test]
 fn a_burst_of_the_heaviest_requests_stops_at_its_budget() {
     let dir = common::fixture::TempDir::new("budget-burst");
-    // Half a second: a twelve-grade comparison below needs about 1.1 s on
-    // the two cores, so it must be cut; a 30 s simulation needs 0.1 s.
-    let budget = Duration::from_millis(500);
+    // A fifth of a second, so that the twelve-grade comparison below must
+    // be cut: it needs about 1.1 s on the 2-core Intel Xeon and, since the
+    // continuous loop's turned sines and inlined products, 0.52 s on the
+    // 2-core AMD EPYC, where half a second let it finish (201 at 521 ms, no
+    // request cut: the test's premise gone). The service's floor is 0.1 s.
+    let budget = Duration::from_millis(200);
     let (mut child, addr, _) = http::spawn_serve(
         &[
             "--db",
